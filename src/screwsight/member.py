@@ -20,7 +20,11 @@ import numpy as np
 from .errors import ScrewsightError
 from .fileio import read_json
 
-__all__ = ["MemberEstimate", "MemberFileError", "NoMemberError", "load_member_json"]
+__all__ = ["MemberEstimate", "MemberFileError", "NoMemberError", "SteepMemberError", "load_member_json",
+           "MAX_MEMBER_TILT_DEG"]
+
+#: A ceiling member steeper than this (deg from horizontal) has no underside face to pass under or detect on.
+MAX_MEMBER_TILT_DEG = 80.0
 
 
 class MemberFileError(ScrewsightError):
@@ -29,6 +33,10 @@ class MemberFileError(ScrewsightError):
 
 class NoMemberError(ScrewsightError):
     """A result file says no member was located (``status`` other than ``ok``)."""
+
+
+class SteepMemberError(ScrewsightError):
+    """The member line is too close to vertical to have an underside face."""
 
 
 @dataclass
@@ -48,6 +56,32 @@ class MemberEstimate:
     point: np.ndarray
     direction: np.ndarray
     width_m: float
+
+    def R_base_member(self) -> np.ndarray:
+        """The member's axes in ``base``: columns x (along), y (across), z (face normal, up).
+
+        z is the unit vector perpendicular to the member closest to base +z: the
+        underside face of a ceiling member faces the floor, so -z points from the
+        face toward the camera. y = z x x completes a right-handed frame.
+
+        Returns
+        -------
+        ndarray, shape (3, 3)
+
+        Raises
+        ------
+        SteepMemberError
+            The direction is within ``90 - MAX_MEMBER_TILT_DEG`` deg of vertical.
+        """
+        x = np.asarray(self.direction, dtype=float)
+        z = np.array([0.0, 0.0, 1.0]) - x * x[2]
+        norm = float(np.linalg.norm(z))
+        if norm < math.cos(math.radians(MAX_MEMBER_TILT_DEG)):
+            raise SteepMemberError(
+                f"member direction {np.round(x, 3).tolist()} is within {90 - MAX_MEMBER_TILT_DEG:g} deg of "
+                "vertical: no underside face")
+        z = z / norm
+        return np.column_stack([x, np.cross(z, x), z])
 
     def to_json(self) -> dict[str, Any]:
         """The spec's ``member`` object: ``{"point", "direction", "width"}``."""

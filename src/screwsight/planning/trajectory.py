@@ -37,7 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import ScrewsightError
-from ..member import MemberEstimate
+from ..member import MemberEstimate, SteepMemberError
 from ..transforms import make_transform
 
 __all__ = [
@@ -87,18 +87,6 @@ class MemberLike(Protocol):
     width_m: float
 
 
-def _down_normal(v: np.ndarray) -> np.ndarray:
-    """Unit vector perpendicular to ``v``, as close to ``-z`` as possible."""
-    down = np.array([0.0, 0.0, -1.0])
-    n = down - v * float(down @ v)
-    norm = float(np.linalg.norm(n))
-    if norm < math.sin(math.radians(10.0)):
-        raise PlanningError(
-            f"member direction {np.round(v, 3).tolist()} is within 10 deg of vertical: no pass under it"
-        )
-    return n / norm
-
-
 def pass_line(member: MemberLike, offset_m: float, x_sign: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pass line ``u(lambda) = u0 + lambda v`` and the camera rotation along it.
 
@@ -122,8 +110,11 @@ def pass_line(member: MemberLike, offset_m: float, x_sign: int = 1) -> tuple[np.
     """
     m = MemberEstimate.from_any(member)
     v = m.direction
-    n = _down_normal(v)
-    z = -n
+    try:
+        z = m.R_base_member()[:, 2]  # optical axis = face normal, looking up at the face
+    except SteepMemberError as exc:
+        raise PlanningError(str(exc)) from None
+    n = -z
     x = v if x_sign >= 0 else -v
     R = np.column_stack([x, np.cross(z, x), z])
     return m.point + offset_m * n, v, R

@@ -73,6 +73,8 @@ def main(repeats: int = 5) -> dict:
         breakdown = ", ".join(f"{k} {np.median(v):.1f}" for k, v in parts[method].items() if k != "total")
         print(f"locate {method:6s}: median wall {res[method]:6.1f} ms, CPU {res[method + '_cpu']:6.1f} ms per "
               f"640x480 pair on 1 core (max wall over pairs {max(per_pair[method]):.1f} ms; wall parts: {breakdown})")
+        print(f"  per pair (wall / CPU ms): "
+              + ", ".join(f"{w:.1f}/{c:.1f}" for w, c in zip(per_pair[method], per_cpu[method])))
     print(f"robust / paper time ratio: wall {res['robust'] / res['paper']:.2f}, CPU "
           f"{res['robust_cpu'] / res['paper_cpu']:.2f} (target: robust <= 50 ms; CPU time is the figure "
           "that a shared, overloaded machine does not inflate)")

@@ -89,6 +89,129 @@ def test_member_seen_end_on_is_not_found(rig):
     assert res.status == "not_found" and res.member is None
 
 
+def test_sample_image_is_bilinear_with_nan_outside():
+    """:func:`sample_image` on a linear ramp, where bilinear interpolation is
+    exact: any point count (the 4096-wide fold and its remainder), any shape.
+    Tolerance: cv2.remap rounds the position to 1/32 px, so the error is at
+    most (|a| + |b|) / 64 grey levels for a ramp a u + b v + c."""
+    from screwsight.lgs.robust import sample_image
+
+    H, W, a, b, c = 48, 64, 0.75, -0.5, 30.0
+    vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
+    img = (a * uu + b * vv + c).astype(np.float32)
+    rng = np.random.default_rng(0)
+    for n in (1, 7, 4096, 4097, 9000):
+        P = np.stack([rng.uniform(0.5, W - 1.5, n), rng.uniform(0.5, H - 1.5, n)], axis=1)
+        s = sample_image(img, P)
+        assert s.shape == (n,) and s.dtype == np.float32
+        assert np.max(np.abs(s - (a * P[:, 0] + b * P[:, 1] + c))) <= (abs(a) + abs(b)) / 64 + 1e-4
+    P = rng.uniform(0.5, 40.0, (3, 5, 2))
+    assert sample_image(img, P).shape == (3, 5)
+    out = np.array([[-2.0, 10.0], [W + 1.0, 10.0], [10.0, -2.0], [10.0, H + 1.0]])
+    assert np.all(np.isnan(sample_image(img, out)))
+    assert sample_image(img, np.zeros((0, 2))).shape == (0,)
+
+
+def _edge_samples(p, d, s, off, rng, noise_px=0.05):
+    """Subpixel samples of a straight edge through ``p`` along unit ``d``:
+    positions ``s`` along it, extra normal offsets ``off`` (outliers)."""
+    n = np.array([-d[1], d[0]])
+    return p + s[:, None] * d + (off + rng.normal(0.0, noise_px, len(s)))[:, None] * n
+
+
+def test_edge_line_fits_batched_equal_one_at_a_time_and_recover_the_line():
+    """Three edges fitted at once give each edge's own fit, and each fit is
+    the true line: 0.05 px noise over 100+ samples leaves < 0.02 px and
+    < 0.05 deg; samples 4 px off (a screw head) are dropped; of two runs
+    split by a 120 px gap (> the 40 px merge gap) the longer is the extent."""
+    from screwsight.lgs.robust import EdgeLine, RobustParams, _fit_edge_lines
+
+    rng = np.random.default_rng(1)
+    prm = RobustParams()
+    step = 4.0
+    truth, pts, gid = [], [], []
+    for k, (ang, run2) in enumerate(((0.3, False), (1.2, True), (2.5, False))):
+        d = np.array([np.cos(ang), np.sin(ang)])
+        p = np.array([300.0, 200.0]) + 40.0 * k
+        s = np.arange(-200.0, 200.0, step)
+        if run2:  # a short second run beyond a 120 px gap
+            s = np.concatenate([s, np.arange(320.0, 360.0, step)])
+        off = np.zeros(len(s))
+        off[::9] = 4.0  # outliers
+        pts.append(_edge_samples(p, d, s, off, rng))
+        gid.append(np.full(len(s), k))
+        truth.append((p, d))
+    pts, gid = np.concatenate(pts), np.concatenate(gid)
+    g0 = rng.uniform(5.0, 10.0, len(pts))
+    seeds = [EdgeLine(p, d, np.array([-d[1], d[0]]), -200.0, 200.0, 400.0, 8.0) for p, d in truth]
+    batched = _fit_edge_lines(seeds, prm, pts, g0, gid, step)
+    for k, (e, (p, d)) in enumerate(zip(batched, truth)):
+        m = gid == k
+        one = _fit_edge_lines([seeds[k]], prm, pts[m], g0[m], np.zeros(m.sum(), dtype=np.intp), step)[0]
+        for attr in ("p", "d", "n"):
+            assert np.allclose(getattr(e, attr), getattr(one, attr), atol=1e-9)
+        assert abs(e.s0 - one.s0) < 1e-9 and abs(e.s1 - one.s1) < 1e-9 and abs(e.residual_px - one.residual_px) < 1e-9
+        assert np.degrees(np.arccos(min(1.0, abs(e.d @ d)))) < 0.05
+        assert abs((e.p - p) @ e.n) < 0.02
+        assert e.residual_px < 0.1  # the outliers are out
+        assert abs(e.length - 396.0) < 8.0  # the main run only
+        assert e.n @ seeds[k].n > 0 and e.d @ seeds[k].d > 0
+
+
+def test_find_pairs_takes_faces_not_unrelated_edges():
+    """Two parallel edges of opposite polarity 12 px apart are one face (its
+    width and centre line measured); the same with the same polarity, or
+    with a third long edge between them, or not overlapping, is not."""
+    from screwsight.lgs.robust import EdgeLine, find_pairs
+
+    d = np.array([np.cos(0.4), np.sin(0.4)])
+    n = np.array([-d[1], d[0]])
+    c = np.array([320.0, 240.0])
+
+    def edge(off, sign, s0=-150.0, s1=150.0):
+        return EdgeLine(c + off * n, d, sign * n, s0, s1, s1 - s0, 10.0, 0.1)
+
+    face = [edge(-6.0, 1.0), edge(6.0, -1.0)]  # bright face: normals point inwards
+    (pr,) = find_pairs(face)
+    assert abs(pr.width_px - 12.0) < 1e-9 and abs((pr.centre_p - c) @ n) < 1e-9
+    assert abs(pr.overlap[1] - pr.overlap[0] - 300.0) < 1e-6 and pr.distance_to(c) < 1e-9
+    assert find_pairs([edge(-6.0, 1.0), edge(6.0, 1.0)]) == []  # same polarity
+    # Two long edges between them: two members, not one face; one (a double
+    # joist's seam) is allowed.
+    assert all(abs(p.width_px - 12.0) > 1.0 for p in find_pairs(face + [edge(-1.0, 1.0), edge(1.0, -1.0)]))
+    assert any(abs(p.width_px - 12.0) < 1e-9 for p in find_pairs(face + [edge(0.0, 1.0)]))
+    assert find_pairs([edge(-6.0, 1.0, -150.0, -50.0), edge(6.0, -1.0, 50.0, 150.0)]) == []  # no overlap
+
+
+def test_find_edges_near_keeps_exactly_the_edges_near_the_centre():
+    """``near`` drops the seeds whose line misses the circle; the edges it
+    keeps are those of the full search (same seeds, same refinement)."""
+    import cv2
+
+    from screwsight.lgs.robust import RobustParams, find_edges
+
+    # Five bright 12 px bars at 30 deg, 110 px apart, on a noisy grey ground.
+    rng = np.random.default_rng(2)
+    img = (60.0 + rng.normal(0.0, 2.0, (480, 640))).astype(np.float32)
+    d, n = np.array([np.cos(0.52), np.sin(0.52)]), np.array([-np.sin(0.52), np.cos(0.52)])
+    for off in (-220.0, -110.0, 0.0, 110.0, 220.0):
+        c = np.array([320.0, 240.0]) + off * n
+        quad = np.array([c - 800 * d - 6 * n, c + 800 * d - 6 * n, c + 800 * d + 6 * n, c - 800 * d + 6 * n])
+        cv2.fillPoly(img, [np.round(quad).astype(np.int32)], 160.0)
+    gl = np.clip(cv2.GaussianBlur(img, (0, 0), 1.0), 0, 255).astype(np.uint8)
+    prm = RobustParams()
+    full = find_edges(gl, prm)
+    c, rad = np.array([319.5, 239.5]), 150.0
+    near = find_edges(gl, prm, near=(c, rad))
+    assert 0 < len(near) < len(full)
+    key = lambda e: (round(float(e.p[0]), 9), round(float(e.p[1]), 9))  # noqa: E731
+    assert {key(e) for e in near} <= {key(e) for e in full}
+    # Every full-search edge well inside the circle is kept (the seed is
+    # within search_px of its refined line).
+    inner = {key(e) for e in full if abs(e.offset(c[None])[0]) < rad - prm.search_px - 1.0}
+    assert inner <= {key(e) for e in near}
+
+
 @pytest.mark.slow
 def test_two_members_equally_near_the_centre_are_ambiguous(rig):
     # Two parallel joists 0.15 m apart, the camera aimed exactly between them.

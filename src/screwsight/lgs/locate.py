@@ -24,7 +24,7 @@ from ..member import MemberEstimate
 from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
-from .robust import RobustParams, _gradients, find_edges, find_pairs, match_band, refine_edge
+from .robust import RobustParams, _gradients, _sobel, find_edges, find_pairs, match_band, refine_edge
 
 __all__ = [
     "MemberEstimate",
@@ -303,20 +303,27 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     H, W = gl.shape
     import cv2
 
-    fl, gxl, gyl = _gradients(gl, params.blur_sigma_px)
-    fr = cv2.GaussianBlur(gr.astype(np.float32), (0, 0), params.blur_sigma_px)
+    gl32, gr32 = gl.astype(np.float32), gr.astype(np.float32)
+    fl, gxl, gyl = _gradients(gl32, params.blur_sigma_px)
+    fr = cv2.GaussianBlur(gr32, (0, 0), params.blur_sigma_px)
     right_grads: list = []  # the right image's gradients at blur_sigma_px, for the edges' fallback only
 
     def _right_grads():
         if not right_grads:
-            right_grads.extend(_gradients(gr, params.blur_sigma_px)[1:])
+            right_grads.extend(_sobel(fr))
         return right_grads
     # The face's depth is matched on less smoothed images: a 1 px blur
     # spreads the rolled strips and the bends (whose shading differs between
     # the two views) and the screw heads' halo over the narrow face.
-    fl2 = cv2.GaussianBlur(gl.astype(np.float32), (0, 0), params.face_blur_sigma_px)
-    fr2, gxr2, gyr2 = _gradients(gr, params.face_blur_sigma_px)
-    edges = find_edges(gl, params, (fl, gxl, gyl))
+    fl2 = cv2.GaussianBlur(gl32, (0, 0), params.face_blur_sigma_px)
+    fr2, gxr2, gyr2 = _gradients(gr32, params.face_blur_sigma_px)
+    # Only edges that can belong to a member crossing near the centre: the
+    # gate below plus half the widest face, plus what refinement can move a
+    # seed line there (search_px across, half a Hough angle step turned over
+    # half the image diagonal), plus 1 px.
+    reach = (params.max_centre_frac * min(W, H) + 0.5 * params.width_px_range[1] + params.search_px
+             + np.deg2rad(0.5 * params.hough_theta_deg) * 0.5 * np.hypot(W, H) + 1.0)
+    edges = find_edges(gl, params, (fl, gxl, gyl), near=(np.array([(W - 1) / 2.0, (H - 1) / 2.0]), reach))
     lines = geom.polylines_raw([e.endpoints() for e in edges])
     pairs = find_pairs(edges, params)
     timings["detect"] = (time.perf_counter() - t) * 1e3

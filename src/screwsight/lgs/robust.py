@@ -27,6 +27,7 @@ Every threshold is a field of :class:`RobustParams` with its reason.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -316,17 +317,20 @@ def sample_image(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 2)
     n = len(flat)
+    if n == 0:
+        return np.zeros(shape, np.float32)
     # cv2.remap wants maps under 32767 rows and columns: fold into rows of
-    # 4096 (one row for fewer points: padding a short list to 4096 cost more
-    # than the samples; each sample is computed on its own either way).
-    cols = 4096 if n == 0 or n > 4096 else n
-    rows = -(-n // cols)
-    if rows * cols != n:
-        flat = np.concatenate([flat, np.full((rows * cols - n, 2), -1e4, np.float32)])
-    flat = flat.reshape(rows, cols, 2)
-    out = cv2.remap(img, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    return out.reshape(-1)[:n].reshape(shape)
+    # 4096, the remainder as one short row (each sample is computed on its
+    # own either way), given as one interleaved CV_32FC2 map (two strided
+    # CV_32FC1 views would be copied first).
+    flat = np.ascontiguousarray(flat)
+    full = n - n % 4096
+    out = np.empty(n, np.float32)
+    for a, b, cols in ((0, full, 4096), (full, n, n - full)):
+        if b > a:
+            cv2.remap(img, flat[a:b].reshape(-1, cols, 2), None, cv2.INTER_LINEAR, dst=out[a:b].reshape(-1, cols),
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return out.reshape(shape)
 
 
 def _median(x: np.ndarray) -> float:
@@ -340,17 +344,25 @@ def _median(x: np.ndarray) -> float:
 
 
 def _gradients(gray: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The image (H, W) as float32 smoothed by a Gaussian of ``sigma`` px, and its d/du, d/dv (per px)."""
     import cv2
 
-    f = gray.astype(np.float32)
+    f = np.asarray(gray, dtype=np.float32)
     if sigma > 0:
         f = cv2.GaussianBlur(f, (0, 0), sigma)
-    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    return f, gx, gy
+    return (f, *_sobel(f))
 
 
-def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=None) -> list[EdgeLine]:
+def _sobel(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d/du and d/dv (H, W) of a float32 image ``f``: 3x3 Sobel scaled to grey levels per px."""
+    import cv2
+
+    return (cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125),
+            cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125))
+
+
+def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=None,
+               near: tuple[np.ndarray, float] | None = None) -> list[EdgeLine]:
     """Long straight edges of an image, with polarity and subpixel position.
 
     Seeds are the standard Hough transform's lines of the Canny edges: the
@@ -367,6 +379,12 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
     params : RobustParams
     grads : tuple, optional
         ``(smoothed, gx, gy)`` float32 images already computed.
+    near : (ndarray (2,), float), optional
+        ``(centre_px, radius_px)``: refine only the seeds whose line passes
+        within ``radius_px`` of ``centre_px`` (after the suppression, so the
+        seeds near it are the same as without). The locator's member
+        crosses near the image centre; edges further away cannot be its
+        edges nor lie between them.
 
     Returns
     -------
@@ -399,6 +417,9 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
         suppressed[i + 1:] |= (dth < np.deg2rad(1.0)) & (np.abs(r2 - k0) < 1.5)
         nxt = np.flatnonzero(~suppressed[i + 1:])
         i = i + 1 + int(nxt[0]) if len(nxt) else len(lines)
+    if near is not None and kept:
+        (cu, cv), rad = near
+        kept = [k for k in kept if abs(k[0] - (cu * np.cos(k[1]) + cv * np.sin(k[1]))) <= rad]
     L = float(np.hypot(W, H))
     cand = []
     for rho, th in kept:
@@ -415,20 +436,30 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
                 lo, hi = 1.0, 0.0
         if hi - lo >= params.min_edge_px:
             cand.append((p, d, n, lo, hi))
-    # Polarity: the sign of the strongest normal gradient, by majority; all
-    # seeds' samples in one pass.
-    r = np.arange(-2.0, 2.01, 1.0)
-    ts = [np.arange(lo, hi, 4.0) for _, _, _, lo, hi in cand]
-    Ps = [p + t[:, None, None] * d + r[None, :, None] * n for (p, d, n, _, _), t in zip(cand, ts)]
-    allP = np.concatenate(Ps) if Ps else np.zeros((0, len(r), 2))
-    Gx, Gy = sample_image(gx, allP), sample_image(gy, allP)
+    # One set of samples serves the polarity and the first subpixel pass:
+    # every candidate's normal profile (+-search_px every 0.5 px) every
+    # seed_step_px along it, all candidates in one pass. A coarser step here;
+    # the locator refines the edges of the pairs it measures once more
+    # (:func:`refine_edge`, full step).
+    step_s = params.seed_step_px
+    r_ = np.arange(-params.search_px, params.search_px + 1e-9, 0.5)
+    out: list[EdgeLine] = []
     seeds: list[EdgeLine] = []
     if cand:
-        # All seeds' rows at once (row-wise operations, so each seed's values
-        # are those of a per-seed pass); then per seed only the bookkeeping.
-        cnt = np.array([len(t) for t in ts])
-        N = np.array([c[2] for c in cand])
-        g = Gx * np.repeat(N[:, 0], cnt)[:, None] + Gy * np.repeat(N[:, 1], cnt)[:, None]
+        prof_s = [np.arange(lo, hi + 1e-9, step_s) for _, _, _, lo, hi in cand]
+        cnt = np.array([len(s_) for s_ in prof_s])
+        cid = np.repeat(np.arange(len(cand)), cnt)
+        CP = np.array([c[0] for c in cand])
+        CD = np.array([c[1] for c in cand])
+        CN = np.array([c[2] for c in cand])
+        s_all = np.concatenate(prof_s)
+        allP = _grid_points((CP[cid] + s_all[:, None] * CD[cid])[:, None, :], r_[None, :, None] * CN[cid][:, None, :])
+        Gx, Gy = sample_image(gx, allP), sample_image(gy, allP)
+        Gu = Gx * CN[cid, :1] + Gy * CN[cid, 1:]  # along the unsigned normal, (rows, len(r_))
+        # Polarity: the sign of the strongest normal gradient within 2 px
+        # (the whole-px offsets of the profile), by majority.
+        pol = (np.abs(r_) <= 2.0) & (r_ == np.round(r_))
+        g = Gu[:, pol]
         with np.errstate(invalid="ignore"):
             ag = np.abs(g)
             gm_all = np.max(np.where(np.isnan(ag), -np.inf, ag), axis=1)
@@ -437,44 +468,37 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
         gs_all = np.take_along_axis(g, np.argmax(np.abs(np.nan_to_num(g)), axis=1)[:, None], 1)[:, 0]
         with np.errstate(invalid="ignore"):
             strong_all = gm_all > params.min_contrast
-        i0 = 0
-        for (p, d, n, lo, hi), t in zip(cand, ts):
-            sl = slice(i0, i0 + len(t))
-            i0 += len(t)
-            strong = strong_all[sl]
-            ns = int(strong.sum())
-            if ns * 4.0 < params.min_edge_px:
-                continue
-            sign = 1.0 if np.sum(np.sign(gs_all[sl][strong])) >= 0 else -1.0
-            seeds.append(EdgeLine(p, d, sign * n, float(lo), float(hi), float(ns * 4.0),
-                                  float(_median(gm_all[sl][strong]))))
-    out: list[EdgeLine] = []
-    # One pass at a coarser step here; the locator refines the edges of the
-    # pairs it measures once more (:func:`refine_edge`, full step). All
-    # seeds' profiles are sampled in one pass.
-    # (The points of :func:`_profile_points` for every seed, in one array.)
-    step_s = params.seed_step_px
-    prof_s = [np.arange(seed.s0, seed.s1 + 1e-9, step_s) for seed in seeds]
+        # The end point itself (a length that is a whole number of steps) is
+        # not a polarity sample.
+        strong_all &= s_all < np.repeat([hi for *_, hi in cand], cnt)
+        # Per candidate (rows of the padded arrays): strong samples, the
+        # majority sign, the median contrast.
+        _, ST, GS, GM = _padded(cid, len(cand), strong_all, np.where(strong_all, np.sign(gs_all), 0.0), gm_all)
+        use = ST > 0
+        ns = use.sum(1)
+        is_seed = ns * step_s >= params.min_edge_px
+        sign_c = np.where(is_seed, np.where(GS.sum(1) >= 0, 1.0, -1.0), 0.0)
+        contrast_c = _row_medians(GM, use)
+        seeds = [EdgeLine(p, d, sign_c[j] * n, float(lo), float(hi), float(ns[j] * step_s), float(contrast_c[j]))
+                 for j, (p, d, n, lo, hi) in enumerate(cand) if is_seed[j]]
+        # The seeds' profiles along their signed normals: a flipped normal
+        # reverses the profile and negates it (exactly: the sample points are
+        # the same).
+        sel = sign_c[cid] != 0
+        G = np.where((sign_c[cid] > 0)[:, None], Gu, -Gu[:, ::-1])[sel]
+        sid = (np.cumsum(sign_c != 0) - 1)[cid[sel]]
+        s_all = s_all[sel]
     if seeds:
-        r_ = np.arange(-params.search_px, params.search_px + 1e-9, 0.5)
-        cnt = np.array([len(s_) for s_ in prof_s])
-        sid = np.repeat(np.arange(len(seeds)), cnt)
         SP = np.array([seed.p for seed in seeds])
         SD = np.array([seed.d for seed in seeds])
         SN = np.array([seed.n for seed in seeds])
-        s_all = np.concatenate(prof_s)
-        allP = (SP[sid][:, None, :] + s_all[:, None, None] * SD[sid][:, None, :]
-                + r_[None, :, None] * SN[sid][:, None, :])
-        Gx, Gy = sample_image(gx, allP), sample_image(gy, allP)
-        G = Gx * SN[sid, :1] + Gy * SN[sid, 1:]
         # The per-sample part of the refinement for all seeds at once
-        # (row-wise, the values of a per-seed pass); the line fits per seed.
+        # (row-wise, the values of a per-seed pass), then all line fits at once.
         fin = np.isfinite(G)
         valid = fin.all(axis=1)
         G = np.where(fin, G, -np.inf)
         k = np.argmax(G, axis=1)
         rows = np.flatnonzero(valid & (k > 0) & (k < len(r_) - 1))
-        n_inner = np.bincount(sid[rows], minlength=len(seeds))
         kr = k[rows]
         gm, g0, gp = G[rows, kr - 1], G[rows, kr], G[rows, kr + 1]
         den = gm - 2 * g0 + gp
@@ -482,26 +506,28 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
         thr = np.array([max(1.0, seed.contrast / 3.0) for seed in seeds])
         strong = g0 > thr[sid[rows]]
         rows, kr, delta, g0 = rows[strong], kr[strong], delta[strong], g0[strong]
-        n_strong = np.bincount(sid[rows], minlength=len(seeds))
         off = r_[kr] + delta * 0.5
         srow = sid[rows]
         pts_all = SP[srow] + s_all[rows, None] * SD[srow] + off[:, None] * SN[srow]
-        bounds = np.concatenate([[0], np.cumsum(n_strong)])
-    for j, seed in enumerate(seeds):
-        if n_inner[j] < 10 or n_strong[j] < 10:
-            continue
-        e = _fit_edge_line(seed, params, pts_all[bounds[j]:bounds[j + 1]], g0[bounds[j]:bounds[j + 1]], step_s)
-        if (e is not None and e.length >= params.min_edge_px and e.residual_px <= params.max_edge_residual_px
-                and e.contrast >= params.min_contrast):
-            out.append(e)
+        for e in _fit_edge_lines(seeds, params, pts_all, g0, srow, step_s):
+            if (e is not None and e.length >= params.min_edge_px and e.residual_px <= params.max_edge_residual_px
+                    and e.contrast >= params.min_contrast):
+                out.append(e)
     # Refinement can bring two seeds onto one edge: keep the longer.
     out.sort(key=lambda e: -e.support_px)
-    uniq: list[EdgeLine] = []
-    for e in out:
-        if not any(abs(e.d @ u.d) > np.cos(np.deg2rad(1.0)) and abs(u.offset(e.p[None])[0]) < 1.0
-                   and e.n @ u.n > 0 for u in uniq):
-            uniq.append(e)
-    return uniq
+    if not out:
+        return out
+    # dup[i, j]: edge i lies on edge j (parallel within 1 deg, its point
+    # within 1 px of j's line, the same polarity); all pairs at once.
+    EP, ED, EN = (np.array([getattr(e, k) for e in out]) for k in ("p", "d", "n"))
+    dup = ((np.abs(ED @ ED.T) > np.cos(np.deg2rad(1.0)))
+           & (np.abs(np.sum((EP[:, None, :] - EP[None, :, :]) * EN[None, :, :], axis=2)) < 1.0)
+           & (EN @ EN.T > 0))
+    kept: list[int] = []
+    for i in range(len(out)):
+        if not dup[i, kept].any():
+            kept.append(i)
+    return [out[i] for i in kept]
 
 
 def refine_edge(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, params: RobustParams = RobustParams(),
@@ -530,24 +556,24 @@ def refine_edge(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, params: RobustPa
     return _refine_from_profile(edge, params, s, r, g, step)
 
 
-def _principal_direction(x: np.ndarray) -> np.ndarray:
-    """Unit direction (2,) of largest spread of centred 2D points ``x`` (N, 2).
-
-    The first right-singular vector of ``x`` (the total-least-squares line
-    direction), in closed form from the 2x2 scatter matrix.
-    """
-    sxx, syy, sxy = x[:, 0] @ x[:, 0], x[:, 1] @ x[:, 1], x[:, 0] @ x[:, 1]
-    a = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    return np.array([np.cos(a), np.sin(a)])
-
-
 def _profile_points(edge: EdgeLine, params: RobustParams, s_range=None, step_px=None):
     """Sample positions of :func:`refine_edge`: ``s`` (S,), ``r`` (R,), points (S, R, 2), step."""
     s0, s1 = s_range if s_range is not None else (edge.s0, edge.s1)
     step = params.sample_step_px if step_px is None else step_px
     s = np.arange(s0, s1 + 1e-9, step)
     r = np.arange(-params.search_px, params.search_px + 1e-9, 0.5)
-    return s, r, edge.p + s[:, None, None] * edge.d + r[None, :, None] * edge.n, step
+    return s, r, _grid_points((edge.p + s[:, None] * edge.d)[:, None, :], r[None, :, None] * edge.n), step
+
+
+def _grid_points(base: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """``base + offset`` (broadcast, float64 arithmetic) written straight into float32, for sampling.
+
+    The float32 values :func:`sample_image` would cast the float64 sum to,
+    without the float64 array in between.
+    """
+    out = np.empty(np.broadcast_shapes(base.shape, offset.shape), np.float32)
+    np.add(base, offset, out=out)
+    return out
 
 
 def _refine_from_profile(edge: EdgeLine, params: RobustParams, s: np.ndarray, r: np.ndarray, g: np.ndarray,
@@ -572,55 +598,146 @@ def _refine_from_profile(edge: EdgeLine, params: RobustParams, s: np.ndarray, r:
         return None
     off = r[k[rows]] + delta * 0.5
     pts = edge.p + s[rows, None] * edge.d + off[:, None] * edge.n
-    return _fit_edge_line(edge, params, pts, g0, step)
+    return _fit_edge_lines([edge], params, pts, g0, np.zeros(len(pts), dtype=np.intp), step)[0]
 
 
-def _fit_edge_line(edge: EdgeLine, params: RobustParams, pts: np.ndarray, g0: np.ndarray,
-                   step: float) -> EdgeLine | None:
-    """TLS line with outliers dropped, and its extent, from subpixel edge samples ``pts`` (N, 2).
+def _padded(gid: np.ndarray, G: int, *vals: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Grouped samples as rows: ``vals`` (N,) with group ids ``gid`` (N,) -> (G, M) arrays.
 
-    ``g0`` (N,) the samples' normal gradients; ``step`` their spacing, px.
+    ``gid`` must be non-decreasing (each group's samples together). Returns
+    the mask (G, M) of real entries first, then one float array per value
+    (0 where padded); M is the largest group. Row-wise numpy operations on
+    these are several times faster than per-group loops or ``bincount``
+    with weights.
     """
-    keep = np.ones(len(pts), dtype=bool)
+    cnt = np.bincount(gid, minlength=G)
+    M = int(cnt.max()) if len(gid) else 0
+    col = np.arange(len(gid)) - (np.cumsum(cnt) - cnt)[gid]
+    mask = np.zeros((G, M), dtype=bool)
+    mask[gid, col] = True
+    out = [mask]
+    for v in vals:
+        a = np.zeros((G, M))
+        a[gid, col] = v
+        out.append(a)
+    return tuple(out)
+
+
+def _row_tls(X: np.ndarray, Y: np.ndarray, use: np.ndarray, D: np.ndarray, Nrm: np.ndarray):
+    """Centroid, direction and normal of the TLS line through each row's points ``use``.
+
+    ``X``, ``Y``, ``use`` (G, M); the direction is turned along ``D`` (G, 2),
+    the normal to the side of ``Nrm`` (G, 2). The direction is the first
+    right-singular vector of the centred points, in closed form from the 2x2
+    scatter matrix. Returns ``cx``, ``cy``, ``dnx``, ``dny``, ``nnx``,
+    ``nny`` (G,) and the centred coordinates ``dx``, ``dy`` (G, M). (Plain
+    array methods: this runs for single edges too, where numpy's per-call
+    overhead is the cost.)
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = use.sum(1)
+        cx = np.where(use, X, 0.0).sum(1) / n
+        cy = np.where(use, Y, 0.0).sum(1) / n
+    dx, dy = X - cx[:, None], Y - cy[:, None]
+    ux, uy = np.where(use, dx, 0.0), np.where(use, dy, 0.0)
+    a = 0.5 * np.arctan2(2.0 * (ux * uy).sum(1), (ux * ux).sum(1) - (uy * uy).sum(1))
+    c, s = np.cos(a), np.sin(a)
+    sd = np.where(c * D[:, 0] + s * D[:, 1] >= 0, 1.0, -1.0)
+    dnx, dny = sd * c, sd * s
+    sn = np.where(-dny * Nrm[:, 0] + dnx * Nrm[:, 1] >= 0, 1.0, -1.0)
+    return cx, cy, dnx, dny, -sn * dny, sn * dnx, dx, dy
+
+
+def _row_medians(A: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """Median (G,) of each row's entries ``A[use]`` (G, M) (NaN for a row with none)."""
+    n = use.sum(1)
+    S = np.sort(np.where(use, A, np.inf), axis=1)
+    rows = np.arange(len(S))
+    lo = S[rows, np.maximum(n - 1, 0) // 2]
+    hi = S[rows, np.minimum(n // 2, S.shape[1] - 1)]
+    return np.where(n > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _fit_edge_lines(edges: list[EdgeLine], params: RobustParams, pts: np.ndarray, g0: np.ndarray,
+                    gid: np.ndarray, step: float) -> list[EdgeLine | None]:
+    """TLS lines with outliers dropped, and their extents, of many edges at once.
+
+    Parameters
+    ----------
+    edges : list of EdgeLine
+        The G initial edges (their ``d`` and ``n`` orient the results).
+    params : RobustParams
+    pts : ndarray, shape (N, 2)
+        Subpixel edge samples of all edges, px.
+    g0 : ndarray, shape (N,)
+        The samples' normal gradients.
+    gid : ndarray of int, shape (N,)
+        Index into ``edges`` of each sample, non-decreasing.
+    step : float
+        The samples' spacing along the edges, px.
+
+    Returns
+    -------
+    list of EdgeLine or None
+        One per edge; None where fewer than 10 samples survive.
+    """
+    G = len(edges)
+    out: list[EdgeLine | None] = [None] * G
+    if G == 0 or len(gid) == 0:
+        return out
+    D = np.array([e.d for e in edges])
+    Nrm = np.array([e.n for e in edges])
+    real, X, Y, Gg = _padded(gid, G, pts[:, 0], pts[:, 1], g0)
+    alive = real.sum(1) >= 10
+    keep = real.copy()
+    active = alive.copy()  # rows still iterating
     for _ in range(3):
-        pk = pts[keep]
-        c = pk.mean(0)
-        v0 = _principal_direction(pk - c)
-        dn = v0 if v0 @ edge.d >= 0 else -v0
-        nn = np.array([-dn[1], dn[0]])
-        nn = nn if nn @ edge.n >= 0 else -nn
-        res = (pts - c) @ nn
-        mad = 1.4826 * _median(np.abs(res[keep]))
-        new = np.abs(res) <= max(params.edge_outlier_px, 3 * mad)
-        if new.sum() < 10:
-            return None
-        if (new == keep).all():
+        cx, cy, dnx, dny, nnx, nny, dx, dy = _row_tls(X, Y, keep, D, Nrm)
+        ares = np.abs(dx * nnx[:, None] + dy * nny[:, None])
+        mad = 1.4826 * _row_medians(ares, keep)
+        new = (ares <= np.maximum(params.edge_outlier_px, 3 * mad)[:, None]) & real
+        alive &= ~active | (new.sum(1) >= 10)
+        same = (new == keep).all(1)
+        upd = active & alive & ~same
+        keep = np.where(upd[:, None], new, keep)
+        active &= alive & ~same
+        if not active.any():
             break
-        keep = new
+    keep &= alive[:, None]
     # Extent: the longest run of inlier samples with gaps under merge_gap_px
     # (a Hough line may also collect edge pixels of other, collinear things).
-    along = np.sort((pts[keep] - c) @ dn)
-    breaks = np.flatnonzero(np.diff(along) > max(params.merge_gap_px, 2 * step))
-    starts = np.concatenate([[0], breaks + 1])
-    ends = np.concatenate([breaks, [len(along) - 1]])
-    j = int(np.argmax(along[ends] - along[starts]))
-    a0, a1 = along[starts[j]], along[ends[j]]
-    ad = (pts - c) @ dn
-    run = (ad >= a0) & (ad <= a1) & keep
-    nrun = int(run.sum())
-    if nrun < 10:
-        return None
-    prun = pts[run]
-    c2 = prun.mean(0)
-    x2 = prun - c2
-    v0 = _principal_direction(x2)
-    dn = v0 if v0 @ edge.d >= 0 else -v0
-    nn = np.array([-dn[1], dn[0]])
-    nn = nn if nn @ edge.n >= 0 else -nn
-    res = x2 @ nn
-    al = x2 @ dn
-    return EdgeLine(c2, dn, nn, float(al.min()), float(al.max()), float(nrun * step),
-                    float(np.mean(g0[run])), float(np.sqrt(np.mean(res ** 2))))
+    ad = dx * dnx[:, None] + dy * dny[:, None]
+    A = np.sort(np.where(keep, ad, np.inf), axis=1)
+    nk = keep.sum(1)
+    j = np.arange(A.shape[1])
+    start = np.ones(A.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        start[:, 1:] = (A[:, 1:] - A[:, :-1]) > max(params.merge_gap_px, 2 * step)
+    first = np.maximum.accumulate(np.where(start, j, 0), axis=1)
+    rows = np.arange(G)
+    with np.errstate(invalid="ignore"):
+        length = np.where(j < nk[:, None], A - A[rows[:, None], first], -np.inf)
+    # The first longest run of each row (np.argmax's choice).
+    jl = length.argmax(1)
+    a1 = A[rows, jl]
+    a0 = A[rows, first[rows, jl]]
+    run = (ad >= a0[:, None]) & (ad <= a1[:, None]) & keep
+    nrun = run.sum(1)
+    ok = alive & (nrun >= 10)
+    if not ok.any():
+        return out
+    cx, cy, dnx, dny, nnx, nny, dx, dy = _row_tls(X, Y, run, D, Nrm)
+    res = np.where(run, dx * nnx[:, None] + dy * nny[:, None], 0.0)
+    al = dx * dnx[:, None] + dy * dny[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt((res * res).sum(1) / nrun)
+        contrast = np.where(run, Gg, 0.0).sum(1) / nrun
+    lo = np.where(run, al, np.inf).min(1)
+    hi = np.where(run, al, -np.inf).max(1)
+    for k in np.flatnonzero(ok):
+        out[k] = EdgeLine(np.array([cx[k], cy[k]]), np.array([dnx[k], dny[k]]), np.array([nnx[k], nny[k]]),
+                          float(lo[k]), float(hi[k]), float(nrun[k] * step), float(contrast[k]), float(rms[k]))
+    return out
 
 
 @dataclass
@@ -642,9 +759,14 @@ class Pair:
 
     def distance_to(self, c: np.ndarray) -> float:
         """Distance of point ``c`` (2,) from the centre SEGMENT, px."""
-        seg = self.centre_segment()
-        t = np.clip((c - seg[0]) @ (seg[1] - seg[0]) / max(1e-9, np.sum((seg[1] - seg[0]) ** 2)), 0, 1)
-        return float(np.linalg.norm(seg[0] + t * (seg[1] - seg[0]) - c))
+        # Scalar arithmetic: it is called for every pair, several times.
+        (px, py), (dx, dy) = self.centre_p.tolist(), self.centre_d.tolist()
+        o0, o1 = self.overlap
+        x0, y0 = px + o0 * dx, py + o0 * dy
+        vx, vy = (px + o1 * dx) - x0, (py + o1 * dy) - y0
+        cx, cy = float(c[0]), float(c[1])
+        t = min(max(((cx - x0) * vx + (cy - y0) * vy) / max(1e-9, vx * vx + vy * vy), 0.0), 1.0)
+        return math.hypot(x0 + t * vx - cx, y0 + t * vy - cy)
 
 
 def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams()) -> list[Pair]:
@@ -653,64 +775,58 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams()) -> 
     cos_tol = np.cos(np.deg2rad(params.pair_angle_deg))
     if not edges:
         return out
-    # All edges' points, directions and end points, for the "nothing between" test.
+    # Every pair (i < j) of edges at once: the tests, then one Pair per survivor.
     EP = np.array([e.p for e in edges])
     ED = np.array([e.d for e in edges])
-    EE = np.array([e.endpoints() for e in edges])  # (n, 2, 2)
-    # Which pairs can pass the angle and polarity tests, all at once; a
-    # margin keeps every pair the exact per-pair tests below could accept.
     EN = np.array([e.n for e in edges])
-    maybe = np.abs(ED[:, None, 0] * ED[None, :, 0] + ED[:, None, 1] * ED[None, :, 1]) >= cos_tol - 1e-9
+    EE = np.array([e.endpoints() for e in edges])  # (n, 2, 2)
+    EL = np.array([e.length for e in edges])
+    I, J = np.triu_indices(len(edges), 1)
+    dd = np.sum(ED[I] * ED[J], axis=1)
+    ok = np.abs(dd) >= cos_tol
+    # Opposite polarity: a face brighter (or darker) than both sides. Same
+    # polarity: a face between a darker and a brighter side (a grey face
+    # under ambient light, shadowed on one side) -- kept only on request,
+    # the stereo and width checks decide.
     if not params.allow_same_polarity:
-        maybe &= EN[:, None, 0] * EN[None, :, 0] + EN[:, None, 1] * EN[None, :, 1] <= 1e-9
-    for i in range(len(edges)):
-        for j in np.flatnonzero(maybe[i, i + 1:]) + (i + 1):
-            j = int(j)
-            a, b = edges[i], edges[j]
-            if abs(a.d @ b.d) < cos_tol:
-                continue
-            # Opposite polarity: a face brighter (or darker) than both sides.
-            # Same polarity: a face between a darker and a brighter side (a
-            # grey face under ambient light, shadowed on one side) -- kept
-            # too, the stereo and width checks decide.
-            if a.n @ b.n > 0 and not params.allow_same_polarity:
-                continue
-            # Width: distance of b's points from a's line, and vice versa.
-            ea, eb = EE[i], EE[j]
-            wa = np.abs((eb - a.p) @ a.n).mean()
-            wb = np.abs((ea - b.p) @ b.n).mean()
-            w = 0.5 * (wa + wb)
-            if not (params.width_px_range[0] <= w <= params.width_px_range[1]):
-                continue
-            # Opposite polarity has two cases: normals facing each other (bright
-            # face on darker surroundings) or away (dark face); both are faces.
-            d = a.d
-            bd = b.d if b.d @ d >= 0 else -b.d
-            cd = d + bd
-            cd /= np.linalg.norm(cd)
-            c = 0.5 * (a.p + b.p)
-            sa = np.sort(ea @ cd - c @ cd)
-            sb = np.sort(eb @ cd - c @ cd)
-            lo, hi = max(sa[0], sb[0]), min(sa[1], sb[1])
-            if hi - lo < params.min_overlap_frac * min(a.length, b.length) or hi - lo < params.min_edge_px:
-                continue
-            # Put the centre point on the mid-line between the two edges.
-            cn = np.array([-cd[1], cd[0]])
-            mid_off = 0.5 * (((a.p - c) @ cn) + ((b.p - c) @ cn))
-            cp = c + mid_off * cn
-            ang = float(np.degrees(np.arccos(min(1.0, abs(a.d @ b.d)))))
-            # One face holds no other long edge between its two (a double
-            # joist at most its seam): a "pair" of edges of two different
-            # members encloses theirs.
-            par = np.abs(ED @ cd) >= cos_tol
-            par[[i, j]] = False
-            off = (EP - cp) @ cn
-            se = np.sort(EE @ cd - cp @ cd, axis=1)
-            ov = np.minimum(hi, se[:, 1]) - np.maximum(lo, se[:, 0])
-            inside = int(np.sum(par & (np.abs(off) < 0.5 * w - 1.5) & (ov > 0.3 * (hi - lo))))
-            if inside > 1:
-                continue
-            out.append(Pair(a, b, float(w), (float(lo), float(hi)), cp, cd, ang))
+        ok &= np.sum(EN[I] * EN[J], axis=1) <= 0
+    I, J, dd = I[ok], J[ok], dd[ok]
+    # Width: distance of b's end points from a's line, and vice versa.
+    wa = np.abs(np.sum((EE[J] - EP[I][:, None]) * EN[I][:, None], axis=2)).mean(1)
+    wb = np.abs(np.sum((EE[I] - EP[J][:, None]) * EN[J][:, None], axis=2)).mean(1)
+    W = 0.5 * (wa + wb)
+    ok = (params.width_px_range[0] <= W) & (W <= params.width_px_range[1])
+    I, J, dd, W = I[ok], J[ok], dd[ok], W[ok]
+    # Opposite polarity has two cases: normals facing each other (bright
+    # face on darker surroundings) or away (dark face); both are faces.
+    CD = ED[I] + np.where((dd >= 0)[:, None], ED[J], -ED[J])
+    CD /= np.linalg.norm(CD, axis=1, keepdims=True)
+    C = 0.5 * (EP[I] + EP[J])
+    cc = np.sum(C * CD, axis=1)
+    sa = np.sort(np.sum(EE[I] * CD[:, None], axis=2) - cc[:, None], axis=1)
+    sb = np.sort(np.sum(EE[J] * CD[:, None], axis=2) - cc[:, None], axis=1)
+    LO, HI = np.maximum(sa[:, 0], sb[:, 0]), np.minimum(sa[:, 1], sb[:, 1])
+    ok = (HI - LO >= params.min_overlap_frac * np.minimum(EL[I], EL[J])) & (HI - LO >= params.min_edge_px)
+    I, J, dd, W, CD, C, LO, HI = I[ok], J[ok], dd[ok], W[ok], CD[ok], C[ok], LO[ok], HI[ok]
+    # Put the centre point on the mid-line between the two edges.
+    CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
+    mid = 0.5 * (np.sum((EP[I] - C) * CN, axis=1) + np.sum((EP[J] - C) * CN, axis=1))
+    CP = C + mid[:, None] * CN
+    # One face holds no other long edge between its two (a double joist at
+    # most its seam): a "pair" of edges of two different members encloses
+    # theirs. (pairs, edges) at once.
+    par = np.abs(CD @ ED.T) >= cos_tol
+    k = np.arange(len(I))
+    par[k, I] = False
+    par[k, J] = False
+    off = EP @ CN.T - np.sum(CP * CN, axis=1)  # (edges, pairs)
+    se = np.sort(np.einsum("kej,pj->pke", EE, CD) - np.sum(CP * CD, axis=1)[:, None, None], axis=2)
+    ov = np.minimum(HI[:, None], se[:, :, 1]) - np.maximum(LO[:, None], se[:, :, 0])
+    inside = np.sum(par & (np.abs(off.T) < 0.5 * W[:, None] - 1.5) & (ov > 0.3 * (HI - LO)[:, None]), axis=1)
+    ang = np.degrees(np.arccos(np.minimum(1.0, np.abs(dd))))
+    for q in np.flatnonzero(inside <= 1):
+        out.append(Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
+                        float(ang[q])))
     return out
 
 
@@ -753,29 +869,39 @@ def _shifted(P: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Points ``P`` (..., 2) moved by ``-d`` along u (``d`` broadcasts against ``P[..., 0]``), float32.
 
     The values of ``P - [d, 0]`` cast to float32 (what :func:`sample_image`
-    samples at), without the float64 array of pairs in between.
+    samples at), without any float64 array in between.
     """
-    u = P[..., 0] - d
-    Q = np.empty(u.shape + (2,), np.float32)
-    Q[..., 0] = u
+    Q = np.empty(np.broadcast_shapes(P.shape[:-1], np.shape(d)) + (2,), np.float32)
+    np.subtract(P[..., 0], d, out=Q[..., 0])  # float64 arithmetic, rounded once into float32
     Q[..., 1] = P[..., 1]
     return Q
 
 
 def _zncc_batch(L: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """:func:`_zncc_rows` of each template ``L[k]`` (K, M) against ``R[k]`` (K, N, M), at once: (K, N).
-
-    The same sums along the contiguous last axis, so the same values as K calls.
-    """
+    """:func:`_zncc_rows` of each template ``L[k]`` (K, M) against ``R[k]`` (K, N, M), at once: (K, N)."""
     R = np.asarray(R, float)
     fL = np.isfinite(L)
-    ok = fL[:, None, :] & np.isfinite(R)
-    n = ok.sum(2).astype(float)
-    Lz = np.where(ok, L[:, None, :], 0.0)
-    Rz = np.where(ok, R, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    fR = np.isfinite(R)
+    if fR.all():
+        # Nothing missing on the right (the usual case): the template's own
+        # sums once per template, not once per shift (the same values).
+        Lz = np.where(fL, L, 0.0)
+        n = np.broadcast_to(fL.sum(1).astype(float)[:, None], R.shape[:2])
+        sL, sLL = Lz.sum(1)[:, None], (Lz * Lz).sum(1)[:, None]
+        Rz = R if fL.all() else np.where(fL[:, None, :], R, 0.0)
+        # Sums of products by einsum and BLAS, without (K, N, M) temporaries
+        # (5x faster on the coarse search's 250k samples; they differ from
+        # pairwise sums by ~1e-15 relative).
+        sR, sRR, sLR = Rz.sum(2), np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
+    else:
+        ok = fL[:, None, :] & fR
+        n = ok.sum(2).astype(float)
+        Lz = np.where(ok, L[:, None, :], 0.0)
+        Rz = np.where(ok, R, 0.0)
         sL, sR = Lz.sum(2), Rz.sum(2)
-        sLL, sRR, sLR = (Lz * Lz).sum(2), (Rz * Rz).sum(2), (Lz * Rz).sum(2)
+        sLL, sRR, sLR = (np.einsum("knm,knm->kn", Lz, Lz), np.einsum("knm,knm->kn", Rz, Rz),
+                         np.einsum("knm,knm->kn", Lz, Rz))
+    with np.errstate(invalid="ignore", divide="ignore"):
         cov = sLR - sL * sR / n
         vL = sLL - sL * sL / n
         vR = sRR - sR * sR / n
@@ -960,8 +1086,9 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         # Least squares per chunk: L = a R + b - c Rx with c = a * delta.
         A = np.stack([np.where(ok, Rv, 0), ok.astype(float), np.where(ok, -Rx, 0)], axis=2)  # (K, M, 3)
         y = np.where(ok, Lf, 0)
-        N = np.einsum("kmi,kmj->kij", A, A)
-        g = np.einsum("kmi,km->ki", A, y)
+        At = A.transpose(0, 2, 1)  # batched BLAS products: 5x faster than einsum's loops here
+        N = At @ A
+        g = (At @ y[:, :, None])[..., 0]
         good = (n >= 30) & (np.abs(np.linalg.det(N)) > 1e-9) & np.isfinite(d_int)
         x = np.zeros((nchunk, 3))
         if good.any():
@@ -971,7 +1098,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         den = np.where(good, a, 1.0)
         delta = np.clip(np.where(good, x[:, 2] / den, 0.0), -1.0, 1.0)
         d = d + delta
-        res = y - np.einsum("kmi,ki->km", A, x)
+        res = y - (A @ x[:, :, None])[..., 0]
         var = (np.where(ok, res, 0) ** 2).sum(1) / np.maximum(n - 3, 1)
         with np.errstate(invalid="ignore", divide="ignore"):
             Ninv = np.linalg.inv(np.where(good[:, None, None], N, np.eye(3)))

@@ -1,28 +1,58 @@
 """Per-frame screw detection time at 640x480 on one core, with baselines from the same run.
 
-Ours (strip warp + seeds + template bank + right-image check) against
-full-frame ``cv2.matchTemplate`` and ``skimage.feature.match_template`` with
-the same template (the paper's, sized for 300 mm), and the paper's whole
-detector (full-frame matching + Eq. 1 + limited area). Images: the synthetic
-ray-cast pass of the tests (a 25 mm member 0.3 m above the camera, seven
-heads), so the figures do not depend on the simulator being installed.
+Ours (strip warp + seeds + template bank + cross + right-image check) over a
+straight pass, against full-frame ``cv2.matchTemplate`` and
+``skimage.feature.match_template`` with the same template (the paper's, sized
+for 300 mm) on the same frames, and the paper's whole detector (full-frame
+matching + Eq. 1 + limited area). Images: the synthetic ray-cast pass of the
+tests (a 25 mm member 0.3 m above the camera, heads every 55 mm), so the
+figures do not depend on the simulator being installed.
+
+The process is pinned to one CPU (every thread of OpenCV and BLAS shares it)
+and OpenCV runs one thread. The methods are timed in rounds, each method over
+every frame of the pass in each round, so that the machine's load changes hit
+all of them alike; the figures are medians over frames and rounds.
+
+Per frame, ours includes everything done per frame: the strip maps' reuse
+check and shift, the remap, seeds, bank NCC, NMS, subpixel peaks, cross
+centring, the right image's windows, NCC and triangulation. The maps
+themselves are made once per pass (the camera's pose relative to the member
+is the same along a straight pass); that set-up is timed separately (first
+frame of a fresh detector minus a steady frame) and shown amortised over the
+pass's frames, and beside it the cost when every frame needs new maps (a pose
+that changes more than the reuse tolerance between frames). The pass is
+flown along the member line; a second row gives the line a locator-like
+error (0.03 deg in yaw, 0.5 mm aside), so that the camera drifts across it
+along the pass as in the experiments (which fly under the true member), and
+the maps are remade when the view has moved more than the reuse tolerance.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 
+#: Frames of the benchmark pass (30 images/m over 0.6 m) and timing rounds.
+N_FRAMES = 19
+ROUNDS = 9
 
-def _median_ms(fn, repeat: int) -> float:
-    fn()  # warm-up
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e3)
+
+def _pass(rig, m_true, n: int):
+    from screwsight.screws.synthetic import SyntheticScrew, render_member_view, screw_positions_along
+    from screwsight.transforms import invert_transform, look_at_rotation, make_transform
+
+    screws = [SyntheticScrew(p, cross_angle_rad=0.4 * i, dark=(i % 5 == 3)) for i, p in
+              enumerate(screw_positions_along(m_true, np.arange(-0.55, 0.56, 0.055)))]
+    R = look_at_rotation(np.array([0, 0, 1.0]), np.array([1.0, 0, 0]))
+    frames = []
+    for k, s in enumerate(np.linspace(-0.3, 0.3, n)):
+        T = make_transform(R, np.array([s, 0.002, 1.2]))
+        L = render_member_view(rig.left, T, m_true, screws, seed=2 * k + 1)
+        Rr = render_member_view(rig.right, T @ invert_transform(rig.T_right_left), m_true, screws, seed=2 * k + 2)
+        frames.append((T, L, Rr))
+    return frames
 
 
 def main() -> None:
@@ -31,40 +61,81 @@ def main() -> None:
 
     from screwsight.member import MemberEstimate
     from screwsight.screws import ScrewDetector, detect_paper
-    from screwsight.screws.synthetic import SyntheticScrew, render_member_view, screw_positions_along
     from screwsight.screws.template import head_diameter_px, paper_template
     from screwsight.sim.camera import bumblebee2_rig
-    from screwsight.transforms import invert_transform, look_at_rotation, make_transform
 
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     cv2.setNumThreads(1)
     rig = bumblebee2_rig()
-    m = MemberEstimate(np.array([0.0, 0.0, 1.5]), np.array([1.0, 0.0, 0.0]), 0.025)
-    T = make_transform(look_at_rotation(np.array([0, 0, 1.0]), np.array([1.0, 0, 0])), np.array([0.01, 0.002, 1.2]))
-    screws = [SyntheticScrew(p, cross_angle_rad=0.4 * i) for i, p in
-              enumerate(screw_positions_along(m, np.arange(-0.33, 0.34, 0.11)))]
-    L = render_member_view(rig.left, T, m, screws, seed=1)
-    R = render_member_view(rig.right, T @ invert_transform(rig.T_right_left), m, screws, seed=2)
+    m_true = MemberEstimate(np.array([0.0, 0.0, 1.5]), np.array([1.0, 0.0, 0.0]), 0.025)
+    yaw = np.radians(0.03)
+    m = MemberEstimate(np.array([0.0, 0.0005, 1.5]), np.array([np.cos(yaw), np.sin(yaw), 0.0]), 0.025)
+    frames = _pass(rig, m_true, N_FRAMES)
     tpl = paper_template(head_diameter_px(0.008, 0.3, rig.left.fx))
-    Lf = L.astype(np.float32)
-    det = ScrewDetector()
-    n = 30
-    t_ours = _median_ms(lambda: det.detect(L, rig.left, T, m, right_gray=R, rig=rig), n)
-    t_ours_l = _median_ms(lambda: det.detect(L, rig.left, T, m), n)
-    t_cv = _median_ms(lambda: cv2.matchTemplate(Lf, tpl, cv2.TM_CCORR_NORMED), n)
-    t_cv5 = _median_ms(lambda: cv2.matchTemplate(Lf, tpl, cv2.TM_CCOEFF_NORMED), n)
-    t_sk = _median_ms(lambda: match_template(Lf, tpl), 5)
-    t_paper = _median_ms(lambda: detect_paper(L, rig.left, T, m), 10)
-    found = len(det.detect(L, rig.left, T, m, right_gray=R, rig=rig).candidates)
-    print(f"640x480, one OpenCV thread, template {tpl.shape[0]}x{tpl.shape[1]} px, strip "
-          f"{det.strip_for(m, T, rig.left, rig.left.size).shape} px at {det.res_m * 1e3:.1f} mm/px, "
-          f"{found} heads found")
-    print(f"  ours, left + right check      {t_ours:7.2f} ms")
-    print(f"  ours, left only               {t_ours_l:7.2f} ms")
-    print(f"  cv2.matchTemplate CCORR_NORMED full frame  {t_cv:7.2f} ms   ours is {t_cv / t_ours:5.2f}x its speed")
-    print(f"  cv2.matchTemplate CCOEFF_NORMED full frame {t_cv5:7.2f} ms")
-    print(f"  skimage match_template full frame          {t_sk:7.2f} ms   ours is {t_sk / t_ours:5.1f}x its speed")
-    print(f"  paper's detector (full frame, Eq. 1, strip) {t_paper:7.2f} ms")
-    print("  target: ours <= 2 ms per frame on one core")
+
+    def ours(det, member, right=True):
+        def run(f):
+            T, L, R = f
+            return det.detect(L, rig.left, T, member, right_gray=R if right else None, rig=rig)
+        return run
+
+    det, det_drift = ScrewDetector(), ScrewDetector()
+    methods = {
+        "ours, left + right check": ours(det, m_true),
+        "ours, left only": ours(ScrewDetector(), m_true, right=False),
+        "ours, line 0.03 deg off the pass": ours(det_drift, m),
+        "ours, new maps every frame": ours(ScrewDetector(reuse_tol_px=-1.0), m_true),
+        "cv2.matchTemplate CCORR_NORMED": lambda f: cv2.matchTemplate(f[1].astype(np.float32), tpl,
+                                                                      cv2.TM_CCORR_NORMED),
+        "cv2.matchTemplate CCOEFF_NORMED": lambda f: cv2.matchTemplate(f[1].astype(np.float32), tpl,
+                                                                       cv2.TM_CCOEFF_NORMED),
+        "skimage match_template": lambda f: match_template(f[1].astype(np.float32), tpl),
+        "paper's detector": lambda f: detect_paper(f[1], rig.left, f[0], m_true),
+    }
+    setup, stages = [], []
+    times: dict[str, list[float]] = {k: [] for k in methods}
+    for f in frames:  # warm-up: every detector has its pass maps
+        for fn in methods.values():
+            fn(f)
+    maps_before, drift_before = det.maps_made, det_drift.maps_made
+    for _ in range(ROUNDS):
+        for name, fn in methods.items():
+            for f in frames:
+                t0 = time.perf_counter()
+                fn(f)
+                times[name].append(time.perf_counter() - t0)
+                if name == "ours, left + right check":
+                    stages.append(dict(det.last_stages))
+    remade, remade_drift = det.maps_made - maps_before, det_drift.maps_made - drift_before
+    # Set-up: the first frame of a fresh detector (it makes the left and right maps), warm process.
+    for _ in range(ROUNDS):
+        d = ScrewDetector()
+        t0 = time.perf_counter()
+        ours(d, m_true)(frames[0])
+        setup.append(time.perf_counter() - t0)
+    med = {k: float(np.median(v) * 1e3) for k, v in times.items()}
+    p10 = {k: float(np.percentile(v, 10) * 1e3) for k, v in times.items()}
+    p90 = {k: float(np.percentile(v, 90) * 1e3) for k, v in times.items()}
+    t_setup = float(np.median(setup) * 1e3) - float(np.median(times["ours, left + right check"][::N_FRAMES]) * 1e3)
+    found = [len(ours(ScrewDetector(), m_true)(f).candidates) for f in frames]
+    ref = med["cv2.matchTemplate CCORR_NORMED"]
+    strip = det.strip_for(m, frames[0][0], rig.left, rig.left.size).shape
+    print(f"640x480, one CPU (affinity) and one OpenCV thread, pass of {N_FRAMES} frames x {ROUNDS} rounds, "
+          f"template {tpl.shape[0]}x{tpl.shape[1]} px, strip {strip} px at {det.res_m * 1e3:.1f} mm/px, "
+          f"heads found per frame {min(found)}-{max(found)}")
+    print(f"  {'method':<34} {'median':>8} {'p10':>7} {'p90':>7}   vs full-frame cv2 CCORR_NORMED")
+    for k in methods:
+        print(f"  {k:<34} {med[k]:7.2f}  {p10[k]:6.2f}  {p90[k]:6.2f} ms   {ref / med[k]:5.2f}x its speed")
+    print(f"  ours, per-pass set-up (left and right maps): {t_setup:.2f} ms once, {t_setup / N_FRAMES:.3f} ms per "
+          f"frame over the {N_FRAMES}-frame pass; maps made in the {ROUNDS * N_FRAMES} timed frames: {remade} along "
+          f"the line, {remade_drift} with the line 0.03 deg off (the camera drifts 0.3 mm across it; new maps "
+          f"past {det.reuse_tol_px} px, included in that row)")
+    keys = list(stages[0].keys())
+    print("  ours, median per stage: " + ", ".join(
+        f"{k} {np.median([s.get(k, 0.0) for s in stages]) * 1e3:.3f}" for k in keys) + " ms")
+    print(f"  ours with the set-up amortised: {med['ours, left + right check'] + t_setup / N_FRAMES:.2f} ms per frame;"
+          f" target <= 2 ms on one core")
 
 
 if __name__ == "__main__":

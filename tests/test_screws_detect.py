@@ -133,3 +133,64 @@ def test_paper_template_scale_follows_distance(rig):
 
 def test_board_thickness_is_the_papers_board():
     assert BOARD_THICKNESS_M == pytest.approx(0.0095)
+
+
+def _direct_zncc(patches: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """Zero-mean NCC the textbook way: both sides normalised."""
+    def norm(a):
+        a = a - a.mean(axis=-1, keepdims=True)
+        return a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    return norm(patches.astype(np.float64)) @ norm(templates.astype(np.float64)).T
+
+
+def test_factorised_bank_scores_equal_direct_ncc():
+    from screwsight.screws.detect import _TemplateSet
+
+    det = ScrewDetector()
+    rng = np.random.default_rng(4)
+    tpl = np.stack([b.image.ravel() for b in det.bank])[:, det._bank.pix[:, 0] * det.tsize + det._bank.pix[:, 1]]
+    patches = rng.integers(0, 256, (50, tpl.shape[1])).astype(np.float32)
+    patches[0] = 200.0  # a saturated, constant patch: no shape, score 0
+    got = det._bank.zncc(patches)
+    want = _direct_zncc(patches, tpl)
+    assert got.shape == (50, 48)
+    # float32 products of 8-bit values: 1e-5 of the [-1, 1] range
+    assert np.abs(got - want)[1:].max() < 1e-5
+    assert np.all(got[0] == 0.0)
+    # a template's own image scores 1
+    own = _TemplateSet.of(tpl[:3], det._bank.pix).zncc(np.round(tpl[:3] * 200 + 20).astype(np.float32))
+    assert np.allclose(np.diag(own), 1.0, atol=2e-3)  # rounded to 8 bits
+
+
+def test_seed_response_is_opencvs_ccoeff_normed(rig, frame):
+    import cv2
+
+    T, L, _ = frame
+    det = ScrewDetector()
+    S = det.strip_for(MEMBER, T, rig.left, rig.left.size).warp(L)
+    S2 = cv2.resize(S[: S.shape[0] // 2 * 2, : S.shape[1] // 2 * 2], (S.shape[1] // 2, S.shape[0] // 2),
+                    interpolation=cv2.INTER_AREA)
+    got = det._seed_response(S2)
+    want = np.maximum(*[np.abs(cv2.matchTemplate(S2, t, cv2.TM_CCOEFF_NORMED)) for t in det._seed_tpls])
+    h = det._seed_tpls[0].shape[0] // 2
+    assert np.abs(got[h:-h, h:-h] - want).max() < 1e-4
+    assert np.all(got[:h] == 0) and np.all(got[:, :h] == 0)
+
+
+def test_pass_makes_maps_once_and_finds_what_new_maps_find(rig, scene):
+    reuse, fresh = ScrewDetector(), ScrewDetector(reuse_tol_px=-1.0)
+    for k, (s, lateral) in enumerate(((-0.04, 0.004), (0.04, 0.004), (0.0, 0.0045))):
+        T = pass_pose(s, lateral=lateral)
+        L, R = stereo(rig, T, scene, seed=10 + 2 * k)
+        a = reuse.detect(L, rig.left, T, MEMBER, right_gray=R, rig=rig)
+        b = fresh.detect(L, rig.left, T, MEMBER, right_gray=R, rig=rig)
+        assert len(a.candidates) == len(b.candidates) >= 3
+        # the same heads at the same places: the reused map is the new pose's
+        # map (to float rounding), or a new one is made
+        d = np.linalg.norm(a.uv()[:, None] - b.uv()[None], axis=2).min(axis=1)
+        assert d.max() < 1e-3
+        if k == 1:
+            assert reuse.maps_made == 2  # left and right, once for the two frames 8 cm apart
+    # the third frame moved 0.5 mm across the member (0.8 px): new maps
+    assert reuse.maps_made == 4
+    assert fresh.maps_made == 6

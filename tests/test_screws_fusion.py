@@ -160,3 +160,167 @@ def test_head_level_prefers_heads_below_the_face():
     assert abs(trk._head_level(heads + face) - (-0.003)) < 2e-4
     assert abs(trk._head_level(face[:1] + heads) - (-0.003)) < 2e-4  # the median is already on the heads
     assert abs(trk._head_level(face) - 0.0065) < 2e-4  # one level only: it is taken
+
+
+def _view(rig, T, p, *, score=0.8, right=0.8, p_stereo=None, index=0):
+    """One frame's detections: a candidate at the projection of ``p`` (raw px), its ray on the nominal head plane."""
+    from screwsight.screws.detect import FrameDetections, backproject_to_plane
+
+    uv = rig.left.project((invert_transform(T) @ np.append(p, 1))[:3][None])[0]
+    R = member_axes(MEMBER)
+    p_base = backproject_to_plane(rig.left, T, uv[None], MEMBER.point - 0.0095 * R[:, 2], R[:, 2])[0]
+    stereo = p_stereo is not None
+    c = Candidate(float(uv[0]), float(uv[1]), score, True, p_base, stereo, right if stereo else None,
+                  "dark_ground", False, p_stereo)
+    return FrameDetections(index, "ours", [c])
+
+
+def _up(x):
+    R = look_at_rotation(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
+    return make_transform(R, np.array([x, 0.0, 1.2]))
+
+
+@pytest.mark.parametrize("score, right, dh, mapped", [
+    (0.8, 0.8, 0.0, True),       # a pass-end screw: both images agree, on the head plane
+    (0.8, 0.8, 0.0095, False),   # on the member face (its texture), 9.5 mm above the heads
+    (0.8, 0.8, 0.004, False),    # 4 mm off: ten times the ~0.4 mm of one frame's triangulation
+    (0.65, 0.8, 0.0, False),     # a weak left match
+    (0.8, 0.6, 0.0, False),      # a weak right match
+])
+def test_single_view_needs_a_strong_stereo_match_on_the_head_plane(rig, score, right, dh, mapped):
+    trk = ScrewTracker(MEMBER)
+    T = _up(0.0)
+    p = screw_positions_along(MEMBER, [0.15])[0]  # near the image's end: expected in this one frame only
+    trk.update(_view(rig, T, p, score=score, right=right, p_stereo=p - dh * member_axes(MEMBER)[:, 2]), rig.left, T)
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "stereo, one view" and out[0].views == 1
+        assert np.linalg.norm(out[0].position - p) < 1e-6
+
+
+def test_single_view_of_a_screw_expected_in_many_images_is_not_mapped(rig):
+    """Seen once out of four images that should see it: a glint, even with a good stereo match."""
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [0.0])[0]
+    for k, x in enumerate([0.0, 0.033, 0.066, 0.1]):
+        T = _up(x)
+        fd = _view(rig, T, p, p_stereo=p, index=k)
+        if k:
+            fd.candidates = []
+        trk.update(fd, rig.left, T)
+    assert trk.screws() == []
+    assert trk.screws(all_tracks=True)[0].expected == 4
+
+
+@pytest.mark.parametrize("travel_m, dz, mapped", [
+    (0.020, 0.0, True),      # 50 images per metre at the pass start: two left views 20 mm apart
+    (0.020, 0.0095, False),  # the member face's texture: parallax of a point 9.5 mm higher
+    (0.015, 0.0, False),     # too short a baseline to tell the two apart (< min_mono_travel_m)
+])
+def test_two_left_views_short_travel(rig, travel_m, dz, mapped):
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [-0.15])[0] + dz * member_axes(MEMBER)[:, 2]
+    for k, x in enumerate([0.0, travel_m]):
+        T = _up(x)
+        trk.update(_view(rig, T, p, score=0.75, index=k), rig.left, T)
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "motion" and out[0].views == 2
+        assert np.linalg.norm(out[0].position - p) < 1e-4
+
+
+class _MissesFirstFrames(ScrewDetector):
+    """Our detector, but its seeds miss screw ``s`` in the first ``n`` frames (found only where predicted)."""
+
+    def __init__(self, p, n):
+        super().__init__()
+        self.p, self.n = p, n
+
+    def detect(self, *args, index=-1, predicted_base=None, **kw):
+        fd = super().detect(*args, index=index, predicted_base=predicted_base, **kw)
+        pred = np.zeros((0, 3)) if predicted_base is None else np.asarray(predicted_base).reshape(-1, 3)
+        if index < self.n and not (len(pred) and np.min(np.linalg.norm(pred - self.p, axis=1)) < 0.005):
+            fd.candidates = [c for c in fd.candidates if np.linalg.norm(c.p_base - self.p) > 0.005]
+        return fd
+
+
+def test_look_back_finds_the_views_before_the_first_detection(rig, truth, frames):
+    full = map_pass(frames, rig, MEMBER)
+    v_full = min(full.screws, key=lambda s: np.linalg.norm(s.position - truth[0])).views
+    det = _MissesFirstFrames(truth[0], 3)
+    without = map_pass(frames, rig, MEMBER, detector=det, look_back=False)
+    with_lb = map_pass(frames, rig, MEMBER, detector=_MissesFirstFrames(truth[0], 3))
+    near = [min(r.screws, key=lambda s: np.linalg.norm(s.position - truth[0])) for r in (without, with_lb)]
+    assert near[0].views == v_full - 3
+    assert near[1].views == v_full and near[1].stereo_views > near[0].stereo_views
+    assert np.linalg.norm(near[1].position - truth[0]) < 5e-4
+    # the views found are in their frames' detections (the per-image protocol scores them)
+    assert sum(len(f.candidates) for f in with_lb.frames[:3]) == sum(len(f.candidates) for f in full.frames[:3])
+
+
+def _footprints(rig, T):
+    """Along-member positions of MEMBER's head line seen whole in the left / right image of pose T."""
+    from screwsight.evaluate.metrics import project_screws
+    from screwsight.transforms import invert_transform
+
+    xs = np.linspace(-0.6, 0.6, 2401)
+    pts = screw_positions_along(MEMBER, xs)
+    inl = project_screws(pts, np.full(len(xs), 0.008), rig.left, T)[2]
+    inr = project_screws(pts, np.full(len(xs), 0.008), rig.right, T @ invert_transform(rig.T_right_left))[2]
+    return xs, inl, inr
+
+
+def test_recall_is_over_the_pass_coverage_with_the_strict_figure_beside(rig):
+    """In scope: whole head in >= 1 left image and >= 2 images in all; >= 1 left image reported beside."""
+    from screwsight.groundtruth import GroundTruth, Member, Screw
+    from screwsight.screws.fusion import MappedScrew
+    from screwsight.screws.mapping import PassResult, evaluate_pass
+
+    poses = {0: _up(0.0)}
+    xs, inl, inr = _footprints(rig, poses[0])
+    both, left_only, right_only = np.flatnonzero(inl & inr), np.flatnonzero(inl & ~inr), np.flatnonzero(~inl & inr)
+    assert len(both) and len(left_only) and len(right_only)  # the baseline shifts the two footprints
+    pick = [xs[both[len(both) // 2]], xs[left_only[len(left_only) // 2]], xs[right_only[len(right_only) // 2]], 0.6]
+    pos = screw_positions_along(MEMBER, pick)
+    gt = GroundTruth([Screw(i, p, 0.008, member_id=1) for i, p in enumerate(pos)],
+                     [Member(1, "joist", MEMBER.point - [1, 0, 0], MEMBER.point + [1, 0, 0], 0.025, 0.019)])
+
+    def evaluate(mapped, poses):
+        ms = [MappedScrew(0, p, 1, 1, 1, 0.8, 0.8, np.array([0.0, 0, 1]), np.eye(4)) for p in mapped]
+        res = PassResult("ours", MEMBER, poses=poses, screws=ms, stereo_frames=set(poses))
+        return evaluate_pass(res, gt, rig, member_id=1)["map"]
+
+    m = evaluate(pos[:1], poses)
+    # only the stereo one is mappable; the left-only and the right-only ones are in one image each
+    assert (m["true_screws"], m["matched"], m["screws_in_one_image_only"]) == (1, 1, 2)
+    assert m["recall"] == 1.0 and m["precision"] == 1.0
+    assert m["in_one_left_image"] == {"true_screws": 2, "matched": 1, "recall": 0.5}
+    # a second frame 2 cm toward the left-only screw gives it a second left view: now in scope, and missed
+    poses[1] = _up(0.02 * np.sign(pick[1]))
+    assert _footprints(rig, poses[1])[1][left_only[len(left_only) // 2]]
+    m = evaluate(pos[:1], poses)
+    assert (m["true_screws"], m["matched"]) == (2, 1) and m["recall"] == 0.5
+
+
+def test_pass_coverage_ends_where_a_head_leaves_the_images(rig):
+    """Coverage of one stereo frame = the two footprints' overlap; of two left-only frames = theirs."""
+    from screwsight.screws.mapping import pass_coverage
+
+    T0, T1 = _up(0.0), _up(0.1)
+    heads = MemberEstimate(screw_positions_along(MEMBER, [0.0])[0], MEMBER.direction, MEMBER.width_m)
+    xs, inl, inr = _footprints(rig, T0)
+    step = xs[1] - xs[0]
+    (a, b), = pass_coverage({0: T0}, {0}, rig, heads, 0.008, step_m=0.0005)
+    both = xs[inl & inr]
+    # the two samplings differ in phase: ends agree to one step of either
+    assert abs(a - both.min()) <= step + 5e-4 and abs(b - both.max()) <= step + 5e-4
+    (a, b), = pass_coverage({0: T0, 1: T1}, set(), rig, heads, 0.008, step_m=0.0005)
+    x1, inl1, _ = _footprints(rig, T1)
+    two_left = xs[inl & inl1]
+    assert abs(a - two_left.min()) <= step + 5e-4 and abs(b - two_left.max()) <= step + 5e-4
+    # the union of stereo frames 0.1 m apart is one interval from frame 0's overlap start to frame 1's end
+    (a, b), = pass_coverage({0: T0, 1: T1}, {0, 1}, rig, heads, 0.008, step_m=0.0005)
+    assert a == pytest.approx(min(both.min(), two_left.min()), abs=step + 5e-4)
+    assert pass_coverage({}, set(), rig, heads, 0.008) == []

@@ -33,3 +33,19 @@ def test_bank_shapes_and_masks():
         area = b.mask.sum()
         r_px = b.diameter_px / 2
         assert area == pytest.approx(np.pi * (1.25 * r_px) ** 2, rel=0.1)
+
+
+def test_bank_spans_fifteen_dimensions():
+    # A look is a mix of three region images (ground, head, recess) with the
+    # same coverage fractions, so after the mean is removed the 48 templates
+    # (3 sizes x 4 rotations x 4 looks) span the 3 head discs and the 12
+    # recesses: 15 dimensions. The detector scores the bank through them.
+    bank = template_bank(0.0006)
+    n = bank[0].image.shape[0]
+    yy, xx = np.mgrid[0:n, 0:n] - (n - 1) / 2.0
+    mask = (np.hypot(xx, yy) <= 1.25 * 0.008 / 0.0006 / 2).ravel()
+    t = np.stack([b.image.ravel()[mask] for b in bank]).astype(np.float64)
+    t -= t.mean(axis=1, keepdims=True)
+    sv = np.linalg.svd(t, compute_uv=False)
+    assert len(bank) == 48
+    assert np.sum(sv > 1e-6 * sv[0]) == 15

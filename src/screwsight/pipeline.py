@@ -461,13 +461,14 @@ def run_demo(
         passes = rec.passes
         screws_result = map_pass(passes, rec.rig, loc.member, progress=lambda d: bar2(d, len(passes)))
         res.timings_s["detect_and_map"] = time.perf_counter() - t
-        evaluation = evaluate_pass(screws_result, gt, rec.rig.left, member_id=res.member_id)
+        evaluation = evaluate_pass(screws_result, gt, rec.rig, member_id=res.member_id)
     _stage("writing the report")
     run_doc: dict[str, Any] = {"status": "ok", "member": loc.member.to_json(), "frames": [], "screws": []}
     if screws_result is not None:
         run_doc["frames"] = [{"index": f.index, "candidates": [c.to_dict() for c in f.candidates]}
                              for f in screws_result.frames]
         run_doc["screws"] = [s.to_dict() for s in screws_result.screws]
+        run_doc["coverage"] = screws_result.coverage_json()
         run_doc["skipped"] = screws_result.skipped
         run_doc["evaluation"] = evaluation
     atomic_write_json(out / "result.json", run_doc)

@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
                     "rejected": len(fd.outside), "max_corr": None if not np.isfinite(fd.max_corr) else fd.max_corr,
                     "detect_ms": round(fd.seconds * 1e3, 3)} for fd in res.frames],
         "screws": [s.to_dict() for s in res.screws],
+        "coverage": res.coverage_json(),
         "skipped": [{"index": idx, "line": line, "reason": reason} for line, idx, reason in rec.skipped_frames]
                    + res.skipped,
     }
@@ -117,13 +118,15 @@ def run(args: argparse.Namespace) -> int:
              + (f"(located on teach frame {loc_frame})" if loc_frame is not None else f"(from {args.member})"),
              f"{args.method}: {len(res.frames)} pass frames, {sum(len(f.candidates) for f in res.frames)} candidates, "
              f"{len(res.screws)} screws mapped"
+             + "".join(f", complete from {c['from_m']:+.3f} to {c['to_m']:+.3f} m along the member"
+                       for c in out["coverage"])
              + (f", {len(out['skipped'])} frames skipped" if out["skipped"] else "")]
     for s in out["skipped"]:
         lines.append(f"  skipped frame {s['index']}: {s['reason']}")
     gt = rec.ground_truth
     ev = None
     if gt is not None and gt.screws:
-        ev = evaluate_pass(res, gt, rec.rig.left)
+        ev = evaluate_pass(res, gt, rec.rig)
         out["evaluation"] = ev
         pi, mp = ev["per_image"], ev["map"]
         lines.append(f"  per image (paper's protocol): TP {pi['tp']}, FP {pi['fp']}, "

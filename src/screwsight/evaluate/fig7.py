@@ -4,7 +4,10 @@ For each lighting (morning, afternoon, night) and each sampling rate (10-50
 images per metre), a 1 m pass under the scene's central joist is simulated;
 both detectors run on the same images; the paper's per-image protocol gives
 the TP and FP counts (its Fig. 7 plots counts it calls rates), and the fused
-3D map gives recall, precision and position error. With several ``--scenes``
+3D map gives recall (over the member's screws with the whole head in at
+least two of the pass's images, left or right camera; beside it the recall
+over every screw in at least one left image),
+precision and position error. With several ``--scenes``
 the counts add up over the scenes and the map figures pool their screws.
 
 Writes ``fig7.csv`` (one row per scene, lighting, rate and method, with the
@@ -59,13 +62,15 @@ def run(args: argparse.Namespace) -> int:
                 frames = sim.frames(rate, args.length, progress=bar)
                 res = run_methods(frames, sim.rig, member)
                 for meth, r in res.items():
-                    ev = evaluate_pass(r, sim.scene.ground_truth, sim.rig.left, member_id=sim.member_gt.id)
+                    ev = evaluate_pass(r, sim.scene.ground_truth, sim.rig, member_id=sim.member_gt.id)
                     pi, mp = ev["per_image"], ev["map"]
                     rows.append({"scene": seed, "lighting": light, "images_per_m": rate, "method": meth,
                                  "images": pi["images"], "tp": pi["tp"], "fp": pi["fp"],
                                  "hit_ratio": pi["hit_ratio"], "fp_per_image": pi["fp_per_image"],
                                  "true_screws": mp["true_screws"], "mapped": mp["mapped_screws"],
                                  "matched": mp["matched"], "map_recall": mp["recall"],
+                                 "true_in_left": mp["in_one_left_image"]["true_screws"],
+                                 "matched_in_left": mp["in_one_left_image"]["matched"],
                                  "map_precision": mp["precision"], "err_median_mm": mp["error_median_mm"],
                                  "err_p95_mm": mp["error_p95_mm"],
                                  "errors_mm": " ".join(f"{e:.3f}" for e in mp["errors_mm"].values()),
@@ -122,15 +127,19 @@ def _pool(rows):
     # precision counts a mapped screw on another true screw as correct; rebuild from per-row precision
     correct = sum(r["map_precision"] * r["mapped"] for r in rows if r["mapped"])
     errs = np.array([float(e) for r in rows for e in r["errors_mm"].split()])
+    true2 = sum(r["true_in_left"] for r in rows)
+    matched2 = sum(r["matched_in_left"] for r in rows)
     return {"tp": tp, "fp": fp, "recall": matched / true if true else float("nan"),
+            "recall2": matched2 / true2 if true2 else float("nan"), "true2": true2, "matched2": matched2,
             "precision": correct / mapped if mapped else float("nan"), "true": true, "matched": matched,
             "mapped": mapped, "med": float(np.median(errs)) if errs.size else float("nan"),
             "p95": float(np.percentile(errs, 95)) if errs.size else float("nan")}
 
 
 def _summary(rows, lightings, rates) -> str:
-    lines = ["| lighting | images/m | method | TP | FP | map recall | map precision | error median mm | error p95 mm |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| lighting | images/m | method | TP | FP | map recall | recall, >= 1 left image | map precision "
+             "| error median mm | error p95 mm |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for light in lightings:
         for rate in rates:
             for meth in ("paper", "ours"):
@@ -139,7 +148,8 @@ def _summary(rows, lightings, rates) -> str:
                     continue
                 p = _pool(sel)
                 lines.append(f"| {light} | {rate:g} | {meth} | {p['tp']} | {p['fp']} | {p['recall']:.3f} "
-                             f"({p['matched']}/{p['true']}) | {p['precision']:.3f} | {p['med']:.2f} | {p['p95']:.2f} |")
+                             f"({p['matched']}/{p['true']}) | {p['recall2']:.3f} ({p['matched2']}/{p['true2']}) "
+                             f"| {p['precision']:.3f} | {p['med']:.2f} | {p['p95']:.2f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -11,18 +11,23 @@ grayscale image with ``TM_CCORR_NORMED``; candidates by Eq. 1,
 1. the screw-head plane is resampled onto a metric strip aligned with the
    member (:func:`screwsight.screws.strip.strip_warp`): the limited area
    *is* the working image, undistorted, a few tens of thousands of pixels;
-2. blob seeds from a difference of Gaussians tuned to the head size (both
-   polarities), local maxima only (non-maximum suppression), plus the
-   predicted positions of screws already seen in earlier frames;
+   its map is made once per pass and moved with the camera along the member
+   (:meth:`screwsight.screws.strip.StripWarp.shifted`), one remap per frame;
+2. seeds: local maxima (non-maximum suppression) of |NCC| with two
+   rotation-free head templates at half resolution (both polarities), plus
+   the predicted positions of screws already seen in earlier frames;
 3. at each seed, zero-mean NCC (``TM_CCOEFF_NORMED``) against a bank of
    templates (head sizes, cross rotations, dark or bright ground, glare) on
-   a 5x5 neighbourhood, the best template and a quadratic subpixel peak;
-   accepted above an absolute threshold (lower for predicted screws);
-4. the right image: the same strip grid resampled from the right camera,
-   the best template searched around the same place, the pair triangulated
-   (:meth:`screwsight.camera.StereoRig.triangulate`); a candidate whose 3D
-   point is not on the head plane (a highlight on the face, a distractor
-   behind) or that is not seen in the right image is rejected.
+   a 5x5 neighbourhood -- all seeds' patches in one gather, the 48
+   templates through the 15 dimensions they span (:class:`_TemplateSet`) --,
+   the best template and a quadratic subpixel peak; accepted above an
+   absolute threshold (lower for predicted screws); then centred on the cross;
+4. the right image: the same strip grid seen by the right camera (its map
+   made with the left one), resampled only in windows around the
+   candidates, the cross searched along the baseline's direction, the two
+   rays triangulated; a candidate whose 3D point is not on the head plane (a
+   highlight on the face, a distractor behind) or that is not seen in the
+   right image is rejected.
 
 Why the two NCC variants: the paper says "normalized grayscale
 cross-correlation", which in OpenCV (``CV_TM_CCORR_NORMED`` in the 2007
@@ -43,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..member import MemberEstimate
-from ..transforms import invert_transform, transform_points
+from ..transforms import invert_transform
 from .strip import (
     BOARD_THICKNESS_M,
     StripWarp,
@@ -263,18 +268,157 @@ def detect_paper(
 # Ours
 # --------------------------------------------------------------------------
 
-def _quadratic_peak(z: np.ndarray) -> tuple[float, float]:
-    """Subpixel offset (dy, dx) in [-0.5, 0.5] of the peak of a 3x3 patch (separable parabolas)."""
-    def one(a: float, b: float, c: float) -> float:
-        den = a - 2 * b + c
-        return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
-    return one(z[0, 1], z[1, 1], z[2, 1]), one(z[1, 0], z[1, 1], z[1, 2])
+def _clamp(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip`` without its per-call overhead (a dozen small calls per frame)."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
+def _parabola_vertex(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Offset in [-0.5, 0.5] of the vertex of the parabola through (-1, a), (0, b), (1, c); 0 where not a peak."""
+    den = a - 2 * b + c
+    off = np.divide(0.5 * (a - c), den, out=np.zeros(np.shape(den)), where=den < 0)
+    return _clamp(off, -0.5, 0.5)
+
+
+@dataclass(frozen=True)
+class _TemplateSet:
+    """Zero-mean, unit-norm templates (T, N) on a common mask, factorised through their span.
+
+    ``basis`` (N, r + 1): an orthonormal basis of the templates' span (r of
+    them) and a column of ones; ``coef`` (r, T): the templates in it. The bank
+    is 48 templates of 3 sizes x 4 rotations x 4 looks, but a look is a
+    linear mix of the same three region images (ground, head, recess), so
+    after the means are removed it lies in 15 dimensions: each patch is
+    projected once on those and its sum comes with them (``sum p`` from the
+    ones column), then the 48 scores are a small product. Same scores as
+    matching every template, to float rounding.
+    """
+
+    basis: np.ndarray
+    coef: np.ndarray
+    pix: np.ndarray
+
+    @classmethod
+    def of(cls, templates: np.ndarray, pix: np.ndarray) -> _TemplateSet:
+        t = _normalise_rows(np.asarray(templates, dtype=np.float64))
+        _, sv, vt = np.linalg.svd(t, full_matrices=False)
+        r = int(np.sum(sv > 1e-6 * sv[0]))
+        basis = vt[:r].T
+        return cls(np.column_stack([basis, np.ones(len(basis))]).astype(np.float32),
+                   (t @ basis).T.astype(np.float32), pix)
+
+    def zncc(self, patches: np.ndarray) -> np.ndarray:
+        """Zero-mean NCC of 8-bit-valued patches (..., N) with every template: (..., T).
+
+        ``sum((p - mean p) t) = sum(p t)`` for a zero-mean ``t``, so the
+        patches need no normalising pass: the product, divided by the
+        patches' own spread ``sqrt(sum p^2 - (sum p)^2 / N)`` (sums of 8-bit
+        values are exact in float32 below 2^24; the difference is taken in
+        double). A patch of integers that is not constant has a squared
+        spread of at least ``(N - 1) / N``; a constant one (a saturated
+        glare) scores 0, as it has no shape.
+        """
+        proj = patches @ self.basis
+        s1 = proj[..., -1].astype(np.float64)
+        s2 = np.einsum("...i,...i->...", patches, patches).astype(np.float64)
+        var = s2 - s1 * s1 / patches.shape[-1]
+        inv = np.zeros_like(var)
+        np.divide(1.0, np.sqrt(var, where=var > 0.5, out=inv), where=var > 0.5, out=inv)
+        return (proj[..., :-1] @ self.coef) * inv[..., None].astype(np.float32)
 
 
 def _normalise_rows(a: np.ndarray) -> np.ndarray:
     a = a - a.mean(axis=-1, keepdims=True)
     n = np.linalg.norm(a, axis=-1, keepdims=True)
     return a / np.maximum(n, 1e-6)
+
+
+def _ray_midpoints(c1: np.ndarray, p1: np.ndarray, c2: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """Midpoints (N, 3) of the closest points of rays ``c1 -> p1`` and ``c2 -> p2`` (p: (N, 3), c: (3,)).
+
+    The stereo pair's triangulation from two rays we already have in
+    ``base``: each strip position is a plane point on its camera's ray
+    (:meth:`StripWarp.locate`), so no lens inversion is needed. For exact
+    matches it is the same point as the DLT of the rectified pixels.
+    """
+    d1, d2 = p1 - c1, p2 - c2
+    w0 = c1 - c2
+    a = np.einsum("ij,ij->i", d1, d1)
+    b = np.einsum("ij,ij->i", d1, d2)
+    c = np.einsum("ij,ij->i", d2, d2)
+    d = d1 @ w0
+    e = d2 @ w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = a * c - b * b
+        s = (b * e - c * d) / den
+        t = (a * e - b * d) / den
+    return 0.5 * (c1 + s[:, None] * d1 + c2 + t[:, None] * d2)
+
+
+def _window_index(win: int, pix_rc: np.ndarray, reach: int) -> np.ndarray:
+    """Flat indices (P, N) into a ``win`` x ``win`` window of N template pixels at each of the (2 reach + 1)^2 offsets.
+
+    ``pix_rc`` (N, 2) are the template pixels' (row, col); offset ``(a, b)``
+    (row-major, ``P = (2 reach + 1)^2``) puts the template's corner at
+    window pixel ``(a, b)``.
+    """
+    g = np.arange(2 * reach + 1)
+    pos = np.column_stack([np.repeat(g, len(g)), np.tile(g, len(g))])
+    return (pos[:, None, 0] + pix_rc[None, :, 0]) * win + pos[:, None, 1] + pix_rc[None, :, 1]
+
+
+def _patches(S: np.ndarray, rows: np.ndarray, cols: np.ndarray, size: int, index: np.ndarray) -> np.ndarray:
+    """Template patches around points of an image: (K, P, N) from the ``size``-square windows centred there.
+
+    The windows (K, size^2) are cut first (a view of the image, one copy of
+    K small squares), then ``index`` (P, N) from :func:`_window_index`
+    picks every patch of every window in one ``take``.
+    """
+    h = size // 2
+    win = np.lib.stride_tricks.sliding_window_view(S, (size, size))[rows - h, cols - h]
+    return np.take(win.reshape(len(rows), size * size), index, axis=1)
+
+
+class _StageClock:
+    """Seconds spent in each stage of one :meth:`ScrewDetector.detect` call (``stages``, in order)."""
+
+    def __init__(self, t0: float) -> None:
+        self.t = t0
+        self.stages: dict[str, float] = {}
+
+    def __call__(self, name: str) -> None:
+        t = time.perf_counter()
+        self.stages[name] = t - self.t
+        self.t = t
+
+
+@dataclass
+class _PassStrips:
+    """The strip maps of a pass (one member, one camera, one pose relative to the member), made once.
+
+    Attributes
+    ----------
+    key : tuple
+        Member line, cameras and image size they were made for.
+    left : StripWarp
+        The left strip as made (the frames' warps are :meth:`StripWarp.shifted` copies).
+    ok : ndarray (rows, cols) bool
+        Where a seed may lie: a head centre within the member (plus the
+        lateral margin), its template and search inside the image; ``ok2``
+        the same at half resolution.
+    right : StripWarp or None
+        The right camera's strip on the same grid, ``right_margin`` px wider
+        on every side; ``right_bad`` its summed-area table of pixels outside
+        the right image (for the check windows).
+    """
+
+    key: tuple
+    left: StripWarp
+    ok: np.ndarray
+    ok2: np.ndarray
+    right: StripWarp | None = None
+    right_margin: int = 0
+    right_bad: np.ndarray | None = None
 
 
 class ScrewDetector:
@@ -329,6 +473,20 @@ class ScrewDetector:
         |NCC| a seed needs with the rotation-free seed template.
     use_right : bool
         Confirm candidates in the right image when it is given.
+    reuse_tol_px : float
+        Largest reprojection difference, raw px, at which a frame reuses the
+        pass's strip maps (:meth:`StripWarp.shifted`) instead of making new
+        ones. Positions do not depend on it (:meth:`StripWarp.locate` puts
+        each candidate on the ray of the pixel it was sampled from); it bounds
+        how far the resampled strip may be from the exact head-plane image,
+        which moves the heads' pixel phase (the subpixel peak's bias changes
+        by at most ~0.6 of it) and the right-image search (+-1 px slack).
+        0.1 px: a camera drifting 0.12 mm across the member gets new maps.
+
+    Notes
+    -----
+    The detector keeps the strip maps of the last pass (:class:`_PassStrips`):
+    one detector per pass, or frames in pass order, make them once per pass.
     """
 
     def __init__(
@@ -347,6 +505,7 @@ class ScrewDetector:
         seed_threshold: float = 0.4,
         use_right: bool = True,
         board_thickness_m: float = BOARD_THICKNESS_M,
+        reuse_tol_px: float = 0.1,
     ) -> None:
         self.res_m = float(res_m)
         self.head_diameter_m = float(head_diameter_m)
@@ -361,6 +520,7 @@ class ScrewDetector:
         self.max_seeds = int(max_seeds)
         self.use_right = bool(use_right)
         self.seed_threshold = seed_threshold
+        self.reuse_tol_px = float(reuse_tol_px)
         # Cross refinement: +-5 px (3 mm) and a clear cross (NCC >= 0.6).
         self.cross_search_px = 5
         self.cross_threshold = 0.6
@@ -369,23 +529,25 @@ class ScrewDetector:
         self.tsize = self.bank[0].image.shape[0]
         self.kinds = [t.kind for t in self.bank]
         r_px = head_diameter_m / 2 / self.res_m
-        # One mask for the whole bank (1.25 nominal head radii): one normalisation
-        # of the image patches and one matrix product score every template.
-        yy, xx = np.mgrid[0:self.tsize, 0:self.tsize] - (self.tsize - 1) / 2.0
-        self._idx = np.flatnonzero(np.hypot(xx, yy).ravel() <= 1.25 * r_px)
-        self._tpl = _normalise_rows(np.stack([t.image.ravel()[self._idx] for t in self.bank]).astype(np.float32))
+        # One mask for the whole bank (1.25 nominal head radii): one gather of
+        # the image patches and one matrix product score every template.
+        yy, xx = np.mgrid[0:self.tsize, 0:self.tsize]
+        rad = np.hypot(xx - (self.tsize - 1) / 2.0, yy - (self.tsize - 1) / 2.0).ravel()
+        idx = np.flatnonzero(rad <= 1.25 * r_px)
+        self._bank = _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in self.bank]),
+                                     np.column_stack([yy.ravel()[idx], xx.ravel()[idx]]))
         # For the right image: the cross alone, inside the head (0.9 radii). The
         # cross lies on the head's face; the dark crescent a lamp casts beside a
         # head lies on the member face 9.5 mm behind it, and matched together
         # with the head it pulls the triangulated point up to the face.
-        self._idx_in = np.flatnonzero(np.hypot(xx, yy).ravel() <= 0.9 * r_px)
-        self._tpl_in = _normalise_rows(np.stack([t.image.ravel()[self._idx_in] for t in self.bank
-                                                 if t.kind == "glare"]).astype(np.float32))
-        # The cross averaged over its rotations: a disc with a dimmer centre.
+        idx_in = np.flatnonzero(rad <= 0.9 * r_px)
+        self._cross = _TemplateSet.of(np.stack([t.image.ravel()[idx_in] for t in self.bank if t.kind == "glare"]),
+                                      np.column_stack([yy.ravel()[idx_in], xx.ravel()[idx_in]]))
         from .template import render_head
 
         # Two seed templates: a bright head on a dark ground, and a head lost in
-        # glare where only the cross is left (a dark blob).
+        # glare where only the cross is left (a dark blob); each the cross
+        # averaged over its rotations.
         # (Half resolution: the seed search runs on the strip downsampled by 2.)
         r2 = r_px / 2
         size = int(np.ceil(2 * r2 * 1.3)) | 1
@@ -397,15 +559,81 @@ class ScrewDetector:
                      for a in rots], axis=0).astype(np.float32),
         ]
         self.nms_px = int(round(r_px))
+        self._strips: _PassStrips | None = None
+        # Patch indices in the windows around seeds (+-2 px) and candidates (cross, +-5 px).
+        self._srch = 2
+        self._bank_index = _window_index(self.tsize + 2 * self._srch, self._bank.pix, self._srch)
+        self._cross_index = _window_index(self.tsize + 2 * self.cross_search_px, self._cross.pix,
+                                          self.cross_search_px)
+        # The seed templates, zero-mean and unit-norm, for one shared normalisation (see _seed_response).
+        self._seed_unit = [((t - t.mean()) / np.linalg.norm(t - t.mean())).astype(np.float32) for t in self._seed_tpls]
+        #: Strip maps made (new passes, or poses too far from the pass's) since construction.
+        self.maps_made = 0
+        #: Seconds per stage of the last :meth:`detect` (maps, warp, seeds, bank, cross, nms_locate, right, output).
+        self.last_stages: dict[str, float] = {}
 
     # -- one frame -------------------------------------------------------
     def strip_for(self, member: object, T_base_camera: np.ndarray, camera: object,
                   image_size: tuple[int, int]) -> StripWarp | None:
-        """The strip warp this detector works on for a frame."""
+        """A new strip warp of the grid this detector works on, for a frame."""
         m = MemberEstimate.from_any(member)
         half = m.width_m / 2 + self.lateral_margin_m + (self.tsize // 2 + 3) * self.res_m
         return strip_warp(m, T_base_camera, camera, image_size, res_m=self.res_m, half_width_m=half,
                           board_thickness_m=self.board_thickness_m)
+
+    def _pass_strips(self, m: MemberEstimate, T: np.ndarray, camera: object,
+                     image_size: tuple[int, int]) -> tuple[_PassStrips | None, StripWarp | None]:
+        """The pass's maps and this frame's left warp: reused when the pose allows, else made anew."""
+        import cv2
+
+        key = (tuple(m.point), tuple(m.direction), m.width_m, id(camera), tuple(image_size))
+        ps = self._strips
+        if ps is not None and ps.key == key:
+            w = ps.left.shifted(T, self.reuse_tol_px)
+            if w is not None:
+                return ps, w
+        self._strips = None
+        w = self.strip_for(m, T, camera, image_size)
+        self.maps_made += 1
+        if w is None:
+            return None, None
+        n, half, srch = self.tsize, self.tsize // 2, self._srch
+        rows, cols = w.shape
+        # Where a head centre may lie: within the member (+ margin) across it, and
+        # where a template window plus the +-srch search lies inside the image
+        # (the grid keeps its rows on the member along the pass: fixed per pass).
+        ok = cv2.erode(w.valid.astype(np.uint8), np.ones((n + 2 * srch, n + 2 * srch), np.uint8)).astype(bool)
+        ok[:, : half + srch] = False
+        ok[:, cols - half - srch:] = False
+        t_max = m.width_m / 2 + self.lateral_margin_m
+        ok[: max(int(np.floor((-t_max - w.t0) / w.res)), half + srch)] = False
+        ok[min(int(np.ceil((t_max - w.t0) / w.res)), rows - 1 - half - srch) + 1:] = False
+        ok2 = cv2.resize(ok.astype(np.uint8), (cols // 2, rows // 2), interpolation=cv2.INTER_NEAREST).astype(bool)
+        self._strips = _PassStrips(key, w, ok, ok2)
+        return self._strips, w
+
+    def _right_strip(self, ps: _PassStrips, warp: StripWarp, T_base_right: np.ndarray, cam_r: object,
+                     margin: int) -> StripWarp | None:
+        """This frame's right strip (the left grid, ``ps.right_margin`` px wider), made once per pass."""
+        import cv2
+
+        if ps.right is None or ps.right_margin < margin or ps.right.camera is not cam_r:
+            # 8 px of headroom: the search reach grows once the pass has measured
+            # its head plane (8.5 mm gate around the nominal plane -> 5 mm around
+            # a plane up to 10 mm off), without new maps.
+            r = warp.for_camera(T_base_right, cam_r, margin + 8)
+            self.maps_made += 1
+            if r is None:
+                return None
+            ps.right, ps.right_margin = r, margin + 8
+            ps.right_bad = cv2.integral((~r.valid).view(np.uint8))
+            return r
+        # Moved with the left strip (the rig is rigid): the same grid, the same pixels.
+        r = ps.right.shifted(T_base_right, self.reuse_tol_px, s0=warp.s0 - ps.right_margin * warp.res)
+        if r is None:
+            ps.right = None
+            return self._right_strip(ps, warp, T_base_right, cam_r, margin)
+        return r
 
     def detect(
         self,
@@ -435,7 +663,7 @@ class ScrewDetector:
         right_gray : ndarray (H, W) uint8, optional
             Raw right image; with ``rig`` it enables the stereo check.
         rig : StereoRig, optional
-            ``right`` camera and ``T_right_left``; ``triangulate``.
+            ``right`` camera and ``T_right_left``.
         predicted_base : ndarray (P, 3), optional
             Screws already mapped (earlier frames), ``base``: searched here
             with the lower ``predicted_threshold``.
@@ -446,88 +674,84 @@ class ScrewDetector:
             ``initial_height_gate_m`` around the nominal plane (the locator's
             height error is not known yet).
         """
+        t_start = time.perf_counter()
+        clock = _StageClock(t_start)
+        out = self._detect(gray, camera, T_base_camera, member, right_gray, rig, predicted_base, plane_offset_m,
+                           index, clock)
+        out.seconds = time.perf_counter() - t_start
+        self.last_stages = clock.stages
+        return out
+
+    def _detect(self, gray, camera, T_base_camera, member, right_gray, rig, predicted_base, plane_offset_m,
+                index, clock: _StageClock) -> FrameDetections:
+        """:meth:`detect` without its timing (``clock`` marks the stages)."""
         import cv2
 
-        t_start = time.perf_counter()
         m = MemberEstimate.from_any(member)
+        T = np.asarray(T_base_camera, dtype=float)
         h_img, w_img = gray.shape[:2]
         out = FrameDetections(index, "ours")
-        warp = self.strip_for(m, T_base_camera, camera, (w_img, h_img))
+        ps, warp = self._pass_strips(m, T, camera, (w_img, h_img))
+        clock("maps")
         if warp is None:
-            out.seconds = time.perf_counter() - t_start
             return out
         S = warp.warp(gray)
+        clock("warp")
         rows, cols = S.shape
         n, half = self.tsize, self.tsize // 2
-        srch = 2  # NCC neighbourhood around a seed: +-2 px
-        # Rows where a head centre may lie: within the member (+ margin).
-        t_max = m.width_m / 2 + self.lateral_margin_m
-        r_lo = max(int(np.floor((-t_max - warp.t0) / warp.res)), half + srch)
-        r_hi = min(int(np.ceil((t_max - warp.t0) / warp.res)), rows - 1 - half - srch)
-        # Columns whose template window lies inside the image.
-        okc = cv2.erode(warp.valid.astype(np.uint8), np.ones((n + 2 * srch, n + 2 * srch), np.uint8)).astype(bool)
-        okc[:r_lo] = False
-        okc[r_hi + 1:] = False
-        okc[:, : half + srch] = False
-        okc[:, cols - half - srch:] = False
+        srch = self._srch  # NCC neighbourhood around a seed: +-2 px
+        okc, ok2 = ps.ok, ps.ok2
         if not okc.any():
-            out.seconds = time.perf_counter() - t_start
             return out
         # Seeds: local maxima (non-maximum suppression) of |NCC| with one
         # rotation-free head template, both polarities (zinc and phosphate heads).
         # At half resolution (a quarter of the pixels): the bank below places
         # each seed to the pixel, +-srch around it.
-        S2 = cv2.resize(S, (cols // 2, rows // 2), interpolation=cv2.INTER_AREA)
-        resp = np.abs(cv2.matchTemplate(S2, self._seed_tpls[0], cv2.TM_CCOEFF_NORMED))
-        for t in self._seed_tpls[1:]:
-            np.maximum(resp, np.abs(cv2.matchTemplate(S2, t, cv2.TM_CCOEFF_NORMED)), out=resp)
-        dog = np.zeros_like(S2)
-        so = self._seed_tpls[0].shape[0] // 2
-        dog[so: so + resp.shape[0], so: so + resp.shape[1]] = resp
+        h2, w2 = rows // 2, cols // 2
+        dog = self._seed_response(cv2.resize(S[: 2 * h2, : 2 * w2], (w2, h2), interpolation=cv2.INTER_AREA))
         k = self.nms_px + 1 | 1
-        ok2 = cv2.resize(okc.astype(np.uint8), (cols // 2, rows // 2), interpolation=cv2.INTER_NEAREST).astype(bool)
         peak = (dog >= cv2.dilate(dog, np.ones((k, k), np.uint8))) & ok2 & (dog >= self.seed_threshold)
         pr, pc = np.nonzero(peak)
         order = np.argsort(-dog[pr, pc])[: self.max_seeds]
-        pr = np.clip(2 * pr[order] + 1, 0, rows - 1)
-        pc = np.clip(2 * pc[order] + 1, 0, cols - 1)
+        pr = _clamp(2 * pr[order] + 1, 0, rows - 1)
+        pc = _clamp(2 * pc[order] + 1, 0, cols - 1)
         keep = okc[pr, pc]
-        seeds = [(int(r), int(c), False) for r, c in zip(pr[keep], pc[keep])]
+        sr, sc, spred = pr[keep], pc[keep], np.zeros(int(keep.sum()), dtype=bool)
         if predicted_base is not None and len(predicted_base):
             R = warp.R_base_member
             d = np.asarray(predicted_base, dtype=float).reshape(-1, 3) - warp.origin
             prow = np.rint(((d @ R[:, 1]) - warp.t0) / warp.res).astype(int)
             pcol = np.rint(((d @ R[:, 0]) - warp.s0) / warp.res).astype(int)
-            for r, c in zip(prow, pcol):
-                if 0 <= r < rows and 0 <= c < cols and okc[r, c]:
-                    seeds.append((int(r), int(c), True))
-        if not seeds:
-            out.seconds = time.perf_counter() - t_start
+            inside = (prow >= 0) & (prow < rows) & (pcol >= 0) & (pcol < cols)
+            inside[inside] = okc[prow[inside], pcol[inside]]
+            sr = np.concatenate([sr, prow[inside]])
+            sc = np.concatenate([sc, pcol[inside]])
+            spred = np.concatenate([spred, np.ones(int(inside.sum()), dtype=bool)])
+        clock("seeds")
+        if not len(sr):
             return out
-        # NCC of the bank on a (2 srch + 1)^2 neighbourhood of each seed, vectorised.
-        win = np.lib.stride_tricks.sliding_window_view(S, (n, n))
-        sr = np.array([s[0] for s in seeds])
-        sc = np.array([s[1] for s in seeds])
-        offs = np.arange(-srch, srch + 1)
-        rr = (sr[:, None, None] - half + offs[None, :, None]).repeat(len(offs), axis=2)
-        cc = (sc[:, None, None] - half + offs[None, None, :]).repeat(len(offs), axis=1)
-        patches = win[rr, cc].reshape(len(seeds), len(offs), len(offs), n * n)
-        ncc = self._ncc(patches)  # (K, 5, 5, T)
-        best_t = ncc.reshape(len(seeds), -1, len(self.bank)).max(axis=1).argmax(axis=1)
-        cands: list[tuple[float, float, float, int, bool]] = []
-        for i, (r0, c0, pred) in enumerate(seeds):
-            z = ncc[i, :, :, best_t[i]]
-            a, b = np.unravel_index(int(np.argmax(z)), z.shape)
-            score = float(z[a, b])
-            thr = self.predicted_threshold if pred else self.threshold
-            if score < thr:
-                continue
-            a3, b3 = min(max(a, 1), 2 * srch - 1), min(max(b, 1), 2 * srch - 1)
-            dy, dx = _quadratic_peak(z[a3 - 1: a3 + 2, b3 - 1: b3 + 2])
-            cands.append((r0 + a3 - srch + dy, c0 + b3 - srch + dx, score, int(best_t[i]), pred))
+        # NCC of the bank on a (2 srch + 1)^2 neighbourhood of each seed: one
+        # gather of every patch, one matrix product for every template.
+        ncc = self._bank.zncc(_patches(S, sr, sc, n + 2 * srch, self._bank_index))
+        K, nb = len(sr), 2 * srch + 1
+        best_t = ncc.max(axis=1).argmax(axis=1)
+        z = ncc[np.arange(K), :, best_t].reshape(K, nb, nb)  # each seed's best template
+        flat = z.reshape(K, -1).argmax(axis=1)
+        a, b = np.divmod(flat, nb)
+        score = z.reshape(K, -1)[np.arange(K), flat]
+        acc = score >= np.where(spred, self.predicted_threshold, self.threshold)
+        a3, b3 = _clamp(a, 1, nb - 2), _clamp(b, 1, nb - 2)
+        i = np.arange(K)
+        dy = _parabola_vertex(z[i, a3 - 1, b3], z[i, a3, b3], z[i, a3 + 1, b3])
+        dx = _parabola_vertex(z[i, a3, b3 - 1], z[i, a3, b3], z[i, a3, b3 + 1])
+        cr = (sr + a3 - srch + dy)[acc]
+        cc = (sc + b3 - srch + dx)[acc]
+        clock("bank")
         # Centre on the cross: a lamp's dark crescent beside a head can pull the
         # whole-head match a few mm aside (dark phosphate heads).
-        cands = [self._centre_on_cross(S, c) for c in cands]
+        cr, cc = self._centre_on_cross(S, cr, cc)
+        clock("cross")
+        cands = list(zip(cr, cc, score[acc], best_t[acc], spred[acc]))
         # NMS among accepted candidates: one per head.
         cands.sort(key=lambda c: -c[2])
         kept: list[tuple[float, float, float, int, bool]] = []
@@ -537,18 +761,17 @@ class ScrewDetector:
                 kept.append(c)
         if not kept:
             out.max_corr = float(np.max(ncc)) if ncc.size else float("nan")
-            out.seconds = time.perf_counter() - t_start
             return out
-        kr = np.array([c[0] for c in kept])
-        kc = np.array([c[1] for c in kept])
-        uv = warp.raw_uv(kr, kc)
-        p_plane = warp.plane_points(kr, kc)
+        kr = np.array([c[0] for c in kept], dtype=float)
+        kc = np.array([c[1] for c in kept], dtype=float)
+        uv, p_plane = warp.locate(kr, kc)
+        clock("nms_locate")
         stereo_ok = np.zeros(len(kept), dtype=bool)
         right_scores: list[float | None] = [None] * len(kept)
         p_st = np.full_like(p_plane, np.nan)
         seen_right = np.zeros(len(kept), dtype=bool)
         if self.use_right and right_gray is not None and rig is not None:
-            T_base_right = np.asarray(T_base_camera, dtype=float) @ invert_transform(rig.T_right_left)
+            T_base_right = T @ invert_transform(rig.T_right_left)
             # The gate: around the head plane measured so far in the pass, or
             # wider around the nominal plane until it is measured.
             centre = 0.0 if plane_offset_m is None else float(plane_offset_m)
@@ -556,118 +779,174 @@ class ScrewDetector:
             reach = abs(centre) + gate
             rs = int(np.ceil(reach * 1.5 * rig.baseline_m / max(self._depth(warp), 0.05) / warp.res)) + 2
             # Baseline direction in the plane, in strip (row, col) units.
-            base = warp.R_base_member.T @ (T_base_right[:3, 3] - np.asarray(T_base_camera, float)[:3, 3])
+            base = warp.R_base_member.T @ (T_base_right[:3, 3] - T[:3, 3])
             epi = np.array([base[1], base[0]]) / max(np.hypot(base[0], base[1]), 1e-9)
-            uv_r, rsc, vis = self._match_right(right_gray, warp, T_base_right, rig.right, kr, kc, rs, epi)
-            seen_right = vis
-            for j in np.flatnonzero(vis):
-                right_scores[j] = float(rsc[j])
-            good = vis & (rsc >= self.right_threshold)
-            if good.any():
-                p_cam = rig.triangulate(uv[good], uv_r[good])
-                p_b = transform_points(np.asarray(T_base_camera, dtype=float), p_cam)
-                height = (p_b - warp.origin) @ warp.R_base_member[:, 2]
-                # Once the head plane is measured, the face lies board_thickness_m
-                # above it: the gate stops halfway toward the face.
-                dh = height - centre
-                top = gate if plane_offset_m is None else min(gate, 0.5 * self.board_thickness_m)
-                on_plane = (dh >= -gate) & (dh <= top)
-                idx = np.flatnonzero(good)
-                stereo_ok[idx[on_plane]] = True
-                p_st[idx[on_plane]] = p_b[on_plane]
-        for j, (r, c, score, ti, pred) in enumerate(kept):
+            # Margin: the check's neighbourhood (half + rs + 3 around a candidate,
+            # which lies at least half a template inside the strip).
+            rwarp = self._right_strip(ps, warp, T_base_right, rig.right, rs + 3)
+            if rwarp is not None:
+                p_r, rsc, vis = self._match_right(right_gray, rwarp, ps, kr, kc, rs, epi)
+                seen_right = vis
+                for j in np.flatnonzero(vis):
+                    right_scores[j] = float(rsc[j])
+                good = vis & (rsc >= self.right_threshold)
+                if good.any():
+                    p_b = _ray_midpoints(T[:3, 3], p_plane[good], T_base_right[:3, 3], p_r[good])
+                    height = (p_b - warp.origin) @ warp.R_base_member[:, 2]
+                    # Once the head plane is measured, the face lies board_thickness_m
+                    # above it: the gate stops halfway toward the face.
+                    dh = height - centre
+                    top = gate if plane_offset_m is None else min(gate, 0.5 * self.board_thickness_m)
+                    on_plane = (dh >= -gate) & (dh <= top)
+                    idx = np.flatnonzero(good)
+                    stereo_ok[idx[on_plane]] = True
+                    p_st[idx[on_plane]] = p_b[on_plane]
+        clock("right")
+        for j, (r, c, score_j, ti, pred) in enumerate(kept):
+            score_j, ti, pred = float(score_j), int(ti), bool(pred)
             # Seen in the right image but not confirmed there: not a head on the plane.
             # Not seen there (or no right image): only a strong match is kept.
             mono_thr = self.mono_predicted_threshold if pred else self.mono_threshold
-            if (seen_right[j] and not stereo_ok[j]) or (not seen_right[j] and score < mono_thr):
-                out.outside.append(Candidate(float(uv[j, 0]), float(uv[j, 1]), score, False, p_plane[j], False,
+            if (seen_right[j] and not stereo_ok[j]) or (not seen_right[j] and score_j < mono_thr):
+                out.outside.append(Candidate(float(uv[j, 0]), float(uv[j, 1]), score_j, False, p_plane[j], False,
                                              right_scores[j], self.kinds[ti], pred))
                 continue
-            out.candidates.append(Candidate(float(uv[j, 0]), float(uv[j, 1]), score, True, p_plane[j],
+            out.candidates.append(Candidate(float(uv[j, 0]), float(uv[j, 1]), score_j, True, p_plane[j],
                                             bool(stereo_ok[j]), right_scores[j], self.kinds[ti], pred,
                                             p_st[j] if stereo_ok[j] else None))
         out.max_corr = max((c.score for c in out.candidates), default=float("nan"))
-        out.seconds = time.perf_counter() - t_start
+        clock("output")
         return out
 
-    def _centre_on_cross(self, S: np.ndarray, cand: tuple) -> tuple:
-        """Move a candidate to the best cross match within +-``self.cross_search_px`` (if the cross is clear)."""
-        r, c = cand[0], cand[1]
-        n, half, k = self.tsize, self.tsize // 2, self.cross_search_px
-        ri, ci = int(round(r)), int(round(c))
-        rows, cols = S.shape
-        if ri - half - k < 0 or ci - half - k < 0 or ri + half + k >= rows or ci + half + k >= cols:
-            return cand
-        win = np.lib.stride_tricks.sliding_window_view(S[ri - half - k: ri + half + k + 1,
-                                                         ci - half - k: ci + half + k + 1], (n, n))
-        res = (_normalise_rows(win.reshape(win.shape[0], win.shape[1], n * n)[..., self._idx_in])
-               @ self._tpl_in.T).max(axis=-1)
-        a, b = np.unravel_index(int(np.argmax(res)), res.shape)
-        if res[a, b] < self.cross_threshold:
-            return cand
-        dy = dx = 0.0
-        if 0 < a < res.shape[0] - 1 and 0 < b < res.shape[1] - 1:
-            dy, dx = _quadratic_peak(res[a - 1: a + 2, b - 1: b + 2])
-        return (ri - k + a + dy, ci - k + b + dx) + tuple(cand[2:])
+    def _seed_response(self, S2: np.ndarray) -> np.ndarray:
+        """|NCC| (zero-mean, ``TM_CCOEFF_NORMED``) of the two seed templates on the half-resolution strip, the max.
 
-    def _ncc(self, patches: np.ndarray) -> np.ndarray:
-        """Masked zero-mean NCC of patches (..., n*n) with every template of the bank: (..., T)."""
-        return _normalise_rows(patches[..., self._idx]) @ self._tpl.T
+        Returned at each template's centre pixel (an (h, w) image, 0 where
+        the template does not fit). The two correlations share one
+        normalisation, the windows' spread from two box sums (accumulated
+        in double by OpenCV); each correlation is one ``filter2D`` with the
+        zero-mean, unit-norm template (the window's mean drops out, as in
+        ``TM_CCOEFF_NORMED``). A window with no spread (Sum (p - mean)^2 <= 1,
+        flat to a tenth of a grey level) scores 0, as in OpenCV.
+        """
+        import cv2
+
+        n = self._seed_unit[0].shape[0]
+        h = n // 2
+        core = (slice(h, S2.shape[0] - h), slice(h, S2.shape[1] - h))
+        s1 = cv2.boxFilter(S2, cv2.CV_32F, (n, n), normalize=False)[core]
+        s2 = cv2.sqrBoxFilter(S2, cv2.CV_32F, (n, n), normalize=False)[core]
+        var = s2 - s1 * s1 * (1.0 / (n * n))
+        inv = np.zeros_like(var)
+        np.sqrt(var, where=var > 1.0, out=inv)
+        np.divide(1.0, inv, where=var > 1.0, out=inv)
+        resp = np.zeros_like(S2)
+        r = resp[core]
+        np.abs(cv2.filter2D(S2, -1, self._seed_unit[0])[core], out=r)
+        for t in self._seed_unit[1:]:
+            np.maximum(r, np.abs(cv2.filter2D(S2, -1, t)[core]), out=r)
+        r *= inv
+        return resp
+
+    def _centre_on_cross(self, S: np.ndarray, r: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Move candidates to the best cross match within +-``self.cross_search_px`` (where the cross is clear).
+
+        ``S`` is the strip image (rows, cols); ``r``, ``c`` (N,) the
+        candidates' subpixel strip positions. Those too near the strip's
+        border, or without a clear cross, stay where they are.
+        """
+        half, k = self.tsize // 2, self.cross_search_px
+        rows, cols = S.shape
+        ri, ci = np.rint(r).astype(int), np.rint(c).astype(int)
+        ok = (ri - half - k >= 0) & (ci - half - k >= 0) & (ri + half + k < rows) & (ci + half + k < cols)
+        if not ok.any():
+            return r, c
+        nb = 2 * k + 1
+        res = self._cross.zncc(_patches(S, ri[ok], ci[ok], self.tsize + 2 * k, self._cross_index)
+                               ).max(axis=-1).reshape(-1, nb, nb)
+        j = np.arange(len(res))
+        flat = res.reshape(len(res), -1).argmax(axis=1)
+        a, b = np.divmod(flat, nb)
+        best = res.reshape(len(res), -1)[j, flat]
+        a1, b1 = _clamp(a, 1, nb - 2), _clamp(b, 1, nb - 2)
+        inner = (a > 0) & (a < nb - 1) & (b > 0) & (b < nb - 1)
+        dy = np.where(inner, _parabola_vertex(res[j, a1 - 1, b1], res[j, a1, b1], res[j, a1 + 1, b1]), 0.0)
+        dx = np.where(inner, _parabola_vertex(res[j, a1, b1 - 1], res[j, a1, b1], res[j, a1, b1 + 1]), 0.0)
+        move = best >= self.cross_threshold
+        r, c = r.copy(), c.copy()
+        sel = np.flatnonzero(ok)[move]
+        r[sel] = (ri[ok] - k + a + dy)[move]
+        c[sel] = (ci[ok] - k + b + dx)[move]
+        return r, c
 
     @staticmethod
     def _depth(warp: StripWarp) -> float:
         c = warp.T_base_camera[:3, 3]
         return abs(float((c - warp.origin) @ warp.R_base_member[:, 2]))
 
-    def _match_right(self, right_gray: np.ndarray, warp: StripWarp, T_base_right: np.ndarray, cam_r: object,
-                     kr: np.ndarray, kc: np.ndarray, rs: int,
-                     epi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _match_right(self, right_gray: np.ndarray, rwarp: StripWarp, ps: _PassStrips, kr: np.ndarray,
+                     kc: np.ndarray, rs: int, epi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each candidate in the right image, searched along the epipolar direction.
 
-        Around each candidate, the right image is resampled on the left
-        strip's grid (a small window of the same head plane, so only a few
-        hundred pixels per candidate). In the two a head on the plane sits at
-        the same pixel; a point above or below it moves along ``epi`` (the
-        baseline's direction in the plane, (drow, dcol)) by ``b dz / (Z - dz)``.
-        The search covers +-``rs`` px along it and +-1 px across (calibration
-        and subpixel slack). The cross alone scores each place (``_tpl_in``):
-        it is what lies on the head's face in every light.
+        The right strip (the left strip's grid seen by the right camera,
+        ``ps.right_margin`` px wider) is resampled only in a small window
+        around each candidate: the pixels the search reads. In the two strips
+        a head on the plane sits at the same pixel; a point above or below it
+        moves along ``epi`` (the baseline's direction in the plane, (drow,
+        dcol)) by ``b dz / (Z - dz)``. The search covers +-``rs`` px along it
+        and +-1 px across (calibration and subpixel slack). The cross alone
+        scores each place (``_cross``): it is what lies on the head's face
+        in every light.
 
-        Returns raw right pixels (N, 2), NCC (N,), and whether the search
-        window lay inside the right image (else the candidate is unchecked,
-        not rejected).
+        Returns the base points (N, 3) on the right camera's rays (plane
+        points of :meth:`StripWarp.locate`), NCC (N,), and whether the
+        search window lay inside the right image (else the candidate is
+        unchecked, not rejected).
         """
-        from .strip import make_strip_warp
-
-        n, half = self.tsize, self.tsize // 2
-        uv_r = np.full((len(kr), 2), np.nan)
-        scores = np.full(len(kr), -1.0)
-        vis = np.zeros(len(kr), dtype=bool)
+        half, e = self.tsize // 2, ps.right_margin
+        K = len(kr)
+        p_r = np.full((K, 3), np.nan)
+        scores = np.full(K, -1.0)
         steps = np.arange(-rs, rs + 1, dtype=float)
         perp = np.array([-epi[1], epi[0]])
+        lines = np.array([-1.0, 0.0, 1.0])
+        # Centres of the template at every search place, right-strip pixels (K, steps, 3).
+        rr = np.rint(kr[:, None, None] + e + steps[None, :, None] * epi[0] + lines[None, None, :] * perp[0]).astype(int)
+        cc = np.rint(kc[:, None, None] + e + steps[None, :, None] * epi[1] + lines[None, None, :] * perp[1]).astype(int)
+        top = rr.reshape(K, -1).min(axis=1) - half
+        left = cc.reshape(K, -1).min(axis=1) - half
+        h = int((rr.reshape(K, -1).max(axis=1) - top).max()) + half + 1
+        w = int((cc.reshape(K, -1).max(axis=1) - left).max()) + half + 1
+        # Checked only where the right image shows the whole neighbourhood of
+        # the search, +-(half + rs + 3) px around the candidate.
+        R_rows, R_cols = rwarp.shape
         m = half + rs + 3
-        for j, (r, c) in enumerate(zip(kr, kc)):
-            r_lo, c_lo = int(round(r)) - m, int(round(c)) - m
-            wl = make_strip_warp(warp.origin, warp.R_base_member, warp.s0 + c_lo * warp.res,
-                                 warp.t0 + r_lo * warp.res, warp.res, 2 * m + 1, 2 * m + 1, T_base_right, cam_r,
-                                 warp.image_size)
-            if wl is None or not wl.valid.all():
-                continue
-            Sr = wl.warp(right_gray)
-            win = np.lib.stride_tricks.sliding_window_view(Sr, (n, n))
-            lr, lc = r - r_lo, c - c_lo
-            rr = np.rint(lr + steps[:, None] * epi[0] + np.array([-1, 0, 1])[None, :] * perp[0]).astype(int)
-            cc = np.rint(lc + steps[:, None] * epi[1] + np.array([-1, 0, 1])[None, :] * perp[1]).astype(int)
-            vis[j] = True
-            pt = win[rr - half, cc - half].reshape(rr.shape + (n * n,))
-            res = (_normalise_rows(pt[..., self._idx_in]) @ self._tpl_in.T).max(axis=-1)  # (2rs+1, 3)
-            a, b = np.unravel_index(int(np.argmax(res)), res.shape)
-            scores[j] = float(res[a, b])
-            dt = 0.0
-            if 0 < a < res.shape[0] - 1:
-                dt = _quadratic_peak(np.repeat(res[a - 1: a + 2, b][:, None], 3, axis=1))[0]
-            # subpixel along the epipolar direction; across it, the nearest of the three lines
-            row = lr + (steps[a] + dt) * epi[0] + (b - 1) * perp[0]
-            col = lc + (steps[a] + dt) * epi[1] + (b - 1) * perp[1]
-            uv_r[j] = wl.raw_uv(np.array([row]), np.array([col]))[0]
-        return uv_r, scores, vis
+        t_nb = np.rint(kr).astype(int) + e - m
+        l_nb = np.rint(kc).astype(int) + e - m
+        vis = (t_nb >= 0) & (l_nb >= 0) & (t_nb + 2 * m + 1 <= R_rows) & (l_nb + 2 * m + 1 <= R_cols)
+        sat = ps.right_bad
+        ti, li = _clamp(t_nb, 0, R_rows - 2 * m - 1), _clamp(l_nb, 0, R_cols - 2 * m - 1)
+        b_, r_ = ti + 2 * m + 1, li + 2 * m + 1
+        vis &= (sat[b_, r_] - sat[ti, r_] - sat[b_, li] + sat[ti, li]) == 0
+        j = np.flatnonzero(vis)
+        if not len(j):
+            return p_r, scores, vis
+        win = rwarp.warp_windows(right_gray, top[j], left[j], h, w)
+        # Flat index of each search place's template pixels in the stacked windows.
+        base = (np.arange(len(j)) * h * w)[:, None, None] + (rr[j] - top[j, None, None] - half) * w \
+            + (cc[j] - left[j, None, None] - half)
+        pix = self._cross.pix[:, 0] * w + self._cross.pix[:, 1]
+        res = self._cross.zncc(np.take(win, base[..., None] + pix)).max(axis=-1)  # (J, steps, 3)
+        ns = len(steps)
+        flat = res.reshape(len(j), -1).argmax(axis=1)
+        a, b = np.divmod(flat, 3)
+        q = np.arange(len(j))
+        scores[j] = res.reshape(len(j), -1)[q, flat]
+        a1 = _clamp(a, 1, ns - 2)
+        dt = np.where((a > 0) & (a < ns - 1), _parabola_vertex(res[q, a1 - 1, b], res[q, a1, b], res[q, a1 + 1, b]),
+                      0.0)
+        # subpixel along the epipolar direction; across it, the nearest of the three lines
+        row = kr[j] + e + (steps[a] + dt) * epi[0] + (b - 1) * perp[0]
+        col = kc[j] + e + (steps[a] + dt) * epi[1] + (b - 1) * perp[1]
+        p_r[j] = rwarp.locate(row, col)[1]
+        return p_r, scores, vis

@@ -6,17 +6,23 @@ screws along the pass:
 
 1. *predict*: every screw seen so far is projected, through the camera model
    and the frame's pose, into the new image (where a screw seen in image k
-   appears in image k+1); a prediction inside the image counts as one
-   *expected* view;
+   appears in image k+1) from its position on the head plane measured so
+   far (:meth:`ScrewTracker.running_plane_offset`); a prediction inside the
+   image counts as one *expected* view;
 2. *associate*: predictions and the new candidates are matched one to one
    (Hungarian, ``scipy.optimize.linear_sum_assignment``) on pixel distance,
    within ``gate_px``; an unmatched candidate starts a new track;
 3. *cluster*: after the pass, tracks whose 3D positions are closer than
    ``merge_m`` are merged (a screw lost and found again);
-4. *score*: ``confidence = (views / expected views) * mean NCC``: a real screw
+4. *look back* (``map_pass``): after the pass every frame is searched again
+   for the screws first detected in a later frame
+   (:meth:`ScrewTracker.look_back_targets`, :meth:`ScrewTracker.add_look_back`);
+5. *score*: ``confidence = (views / expected views) * mean NCC``: a real screw
    is found in most of the images that see it, a glint or a distractor in
-   one or two of many. The map keeps screws with at least ``min_views``
-   views and ``confidence >= min_confidence``.
+   one or two of many. The map keeps screws with ``confidence >=
+   min_confidence`` and either at least ``min_views`` views confirmed by
+   stereo or motion parallax, or one view whose stereo pair alone places it
+   on the head plane (:meth:`ScrewTracker._accept_single`).
 
 The position of a screw: the rays of its views meet the head plane; the
 plane's height is the nominal one (locator's face minus the board) corrected
@@ -44,6 +50,11 @@ from .strip import BOARD_THICKNESS_M, member_axes
 __all__ = ["Observation", "Track", "MappedScrew", "ScrewTracker"]
 
 
+def _usable(cands: list[Candidate]) -> list[Candidate]:
+    """The candidates with a finite head-plane point (the ones fusion can place)."""
+    return [c for c in cands if c.p_base is not None and np.all(np.isfinite(c.p_base))]
+
+
 @dataclass
 class Observation:
     """One candidate assigned to a track, with the pose of its frame."""
@@ -51,6 +62,25 @@ class Observation:
     frame: int
     candidate: Candidate
     T_base_camera: np.ndarray | None = None
+    _ray: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    def ray(self, camera: object) -> tuple[np.ndarray, np.ndarray]:
+        """The candidate's viewing ray in ``base``: camera centre (3,) and direction (3,) (computed once)."""
+        if self._ray is None:
+            T = np.asarray(self.T_base_camera, dtype=float)
+            d = camera.backproject(np.array([[self.candidate.u, self.candidate.v]]), distorted=True)[0]
+            self._ray = (T[:3, 3].copy(), T[:3, :3] @ d)
+        return self._ray
+
+
+def _on_plane(obs: list[Observation], camera: object, origin: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(N, 3) where the views' rays meet a plane, ``base``; rows parallel to it or meeting it behind are dropped."""
+    if not obs:
+        return np.zeros((0, 3))
+    c, r = (np.array(a) for a in zip(*(o.ray(camera) for o in obs)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = ((origin - c) @ normal) / (r @ normal)
+    return (c + lam[:, None] * r)[lam > 0]
 
 
 @dataclass
@@ -61,6 +91,7 @@ class Track:
     observations: list[Observation] = field(default_factory=list)
     expected: int = 0
     position: np.ndarray | None = None
+    look_back_misses: int = 0
 
     def update_position(self) -> None:
         """Running position (for the predictions): median of the head-plane points."""
@@ -115,6 +146,11 @@ class MappedScrew:
         Unit screw axis, pointing into the ceiling (the bit's advance), ``base``.
     T_base_tool : ndarray (4, 4)
         Approach pose: origin at ``position``, z along ``axis``, x along the member.
+    evidence : str
+        What placed it in 3D: ``stereo+motion`` (several views, some
+        triangulated), ``motion`` (several left-only views, motion parallax)
+        or ``stereo, one view`` (one frame's pair: a screw at a pass end that
+        a second look would confirm).
     """
 
     id: int
@@ -126,6 +162,7 @@ class MappedScrew:
     confidence: float
     axis: np.ndarray
     T_base_tool: np.ndarray
+    evidence: str = "stereo+motion"
 
     def to_dict(self) -> dict:
         return {
@@ -137,6 +174,7 @@ class MappedScrew:
             # The result file's "score" is the screw's confidence; the mean NCC beside it.
             "score": round(self.confidence, 4),
             "mean_ncc": round(self.score, 4),
+            "evidence": self.evidence,
             "approach": {
                 "position": [round(float(x), 6) for x in self.position],
                 "axis": [round(float(x), 6) for x in self.axis],
@@ -187,6 +225,27 @@ class ScrewTracker:
     stereo_height_gate_m : float
         A screw with stereo views must have its median triangulated height
         this close to the measured head plane.
+    single_min_ncc, single_min_right_ncc, single_height_gate_m : float, float, float
+        A screw seen in one image only (a pass end) enters the map on its
+        stereo pair alone: left and right NCC at least these, triangulated
+        within the gate of the measured head plane
+        (:meth:`_accept_single`). On the simulator's passes of scenes 1-6
+        the true one-view screws had 0.72-0.85 / 0.70-0.87 / <= 1.17 mm,
+        the false single stereo tracks near the plane NCC <= 0.63.
+    look_back_min_right_ncc : float
+        Right-image NCC a view found by the look-back
+        (:meth:`add_look_back`) needs.
+    look_back_max_misses : int
+        The look-back stops following a track after this many frames in a
+        row without it (most look-back targets are the face's left-only
+        texture, which the right image never confirms; each look is one
+        more detection of the frame).
+    min_mono_travel_m : float
+        Travel along the member the views of a left-only track must span
+        for its motion-parallax height (:meth:`motion_height`): at 20 mm
+        the height of a true head scatters by 1.2 mm (SD; worst 4.1 mm on
+        the simulator's passes) against the face 9.5 mm above; 19 mm
+        admits the two pass-start images of 50 images per metre.
 
     Attributes
     ----------
@@ -199,7 +258,10 @@ class ScrewTracker:
                  mono_height_gate_m: float = 0.004,
                  edge_margin_px: float = 12.0, board_thickness_m: float = BOARD_THICKNESS_M,
                  min_plane_screws: int = 2, min_predict_views: int = 1,
-                 stereo_height_gate_m: float = 0.002) -> None:
+                 stereo_height_gate_m: float = 0.002, single_min_ncc: float = 0.7,
+                 single_min_right_ncc: float = 0.7, single_height_gate_m: float = 0.0015,
+                 look_back_min_right_ncc: float = 0.7, look_back_max_misses: int = 2,
+                 min_mono_travel_m: float = 0.019) -> None:
         self.member = MemberEstimate.from_any(member)
         self.R = member_axes(self.member)
         self.gate_px = float(gate_px)
@@ -219,11 +281,52 @@ class ScrewTracker:
         self.min_predict_views = int(min_predict_views)
         self.stereo_height_gate_m = float(stereo_height_gate_m)
         self.plane_offset_m = 0.0
+        self.single_min_ncc = float(single_min_ncc)
+        self.single_min_right_ncc = float(single_min_right_ncc)
+        self.single_height_gate_m = float(single_height_gate_m)
+        self.look_back_min_right_ncc = float(look_back_min_right_ncc)
+        self.min_mono_travel_m = float(min_mono_travel_m)
+        self.look_back_max_misses = int(look_back_max_misses)
 
-    def predicted_positions(self) -> np.ndarray:
-        """(P, 3) current positions of the tracks that look like screws (>= 2 views)."""
-        pts = [t.position for t in self.tracks if t.position is not None and t.views >= self.min_predict_views]
-        return np.array(pts, dtype=float).reshape(-1, 3)
+    def predicted_points(self, camera: object, T_base_camera: np.ndarray) -> np.ndarray:
+        """(P, 3) where the tracks (>= ``min_predict_views`` views) meet the nominal head plane seen from a frame, ``base``.
+
+        The detector's strip samples the nominal head plane; a head on the
+        measured plane (``running_plane_offset`` away, up to 7 mm with the
+        locator's height error) appears there where its ray from this
+        frame's camera meets the nominal plane. Without a measured plane the
+        tracks' nominal-plane positions.
+        """
+        self._camera = camera
+        tracks = [t for t in self.tracks if t.position is not None and t.views >= self.min_predict_views]
+        return self.detector_points(tracks, camera, T_base_camera)
+
+    def detector_points(self, tracks: list[Track], camera: object, T_base_camera: np.ndarray) -> np.ndarray:
+        from .detect import backproject_to_plane
+
+        pts = self._plane_positions(tracks, self.running_plane_offset())
+        if not len(pts) or self.running_plane_offset() is None:
+            return pts
+        p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)), pts)
+        uv = camera.project(p_cam, distort=True)
+        q = backproject_to_plane(camera, T_base_camera, uv, self.head_origin, self.R[:, 2])
+        return np.where(np.isfinite(q), q, pts)
+
+    def _plane_positions(self, tracks: list[Track], offset_m: float | None) -> np.ndarray:
+        """(N, 3) tracks' positions on the head plane ``offset_m`` above the nominal one (nominal if None).
+
+        Each the median of its views' rays meeting that plane: on the wrong
+        plane the views of one head spread with the viewing angle (a 7 mm
+        plane error moves a view 200 mm off-centre by ~5 mm).
+        """
+        if offset_m is None or self._camera is None:
+            return np.array([t.position for t in tracks], dtype=float).reshape(-1, 3)
+        origin = self.head_origin + offset_m * self.R[:, 2]
+        out = []
+        for t in tracks:
+            p = _on_plane(t.observations, self._camera, origin, self.R[:, 2])
+            out.append(np.median(p, axis=0) if len(p) else t.position)
+        return np.array(out, dtype=float).reshape(-1, 3)
 
     def update(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray) -> None:
         """Add one frame's candidates.
@@ -237,32 +340,14 @@ class ScrewTracker:
         T_base_camera : ndarray (4, 4)
             The frame's camera pose.
         """
-        from scipy.optimize import linear_sum_assignment
-
         self._camera = camera
-        cands = [c for c in dets.candidates if c.p_base is not None and np.all(np.isfinite(c.p_base))]
+        cands = _usable(dets.candidates)
         live = [t for t in self.tracks if t.position is not None]
-        pred = np.zeros((0, 2))
-        if live:
-            p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)),
-                                     np.array([t.position for t in live]))
-            pred = camera.project(p_cam, distort=True)
-            w, h = camera.width, camera.height
-            e = self.edge_margin_px
-            inside = (p_cam[:, 2] > 0) & (pred[:, 0] >= e) & (pred[:, 0] <= w - 1 - e) \
-                & (pred[:, 1] >= e) & (pred[:, 1] <= h - 1 - e)
-            for t, ok in zip(live, inside):
-                if ok:
-                    t.expected += 1
-        assigned = np.full(len(cands), -1)
-        if live and cands:
-            uv = np.array([[c.u, c.v] for c in cands])
-            d = np.linalg.norm(uv[:, None, :] - pred[None, :, :], axis=2)
-            d = np.where(np.isfinite(d), d, 1e9)
-            ri, ci = linear_sum_assignment(np.where(d <= self.gate_px, d, 1e6))
-            for r, c in zip(ri, ci):
-                if d[r, c] <= self.gate_px:
-                    assigned[r] = c
+        pred, inside = self._project(live, camera, T_base_camera)
+        for t, ok in zip(live, inside):
+            if ok:
+                t.expected += 1
+        assigned = self._associate(cands, pred)
         for k, c in enumerate(cands):
             if assigned[k] >= 0:
                 t = live[assigned[k]]
@@ -272,6 +357,96 @@ class ScrewTracker:
                 self.tracks.append(t)
             t.observations.append(Observation(dets.index, c, np.asarray(T_base_camera, dtype=float)))
             t.update_position()
+
+    def _project(self, tracks: list[Track], camera: object,
+                 T_base_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Raw pixels (N, 2) of the tracks' positions in a frame, and whether each is an expected view.
+
+        Expected: in front of the camera and ``edge_margin_px`` inside the image.
+        """
+        if not tracks:
+            return np.zeros((0, 2)), np.zeros(0, dtype=bool)
+        p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)),
+                                 self._plane_positions(tracks, self.running_plane_offset()))
+        pred = camera.project(p_cam, distort=True)
+        e = self.edge_margin_px
+        with np.errstate(invalid="ignore"):
+            inside = (p_cam[:, 2] > 0) & (pred[:, 0] >= e) & (pred[:, 0] <= camera.width - 1 - e) \
+                & (pred[:, 1] >= e) & (pred[:, 1] <= camera.height - 1 - e)
+        return pred, inside
+
+    def _associate(self, cands: list[Candidate], pred: np.ndarray) -> np.ndarray:
+        """One-to-one matches of candidates to predicted pixels within ``gate_px``: (M,) track index or -1."""
+        from scipy.optimize import linear_sum_assignment
+
+        assigned = np.full(len(cands), -1)
+        if len(pred) and cands:
+            uv = np.array([[c.u, c.v] for c in cands])
+            d = np.linalg.norm(uv[:, None, :] - pred[None, :, :], axis=2)
+            d = np.where(np.isfinite(d), d, 1e9)
+            ri, ci = linear_sum_assignment(np.where(d <= self.gate_px, d, 1e6))
+            for r, c in zip(ri, ci):
+                if d[r, c] <= self.gate_px:
+                    assigned[r] = c
+        return assigned
+
+    def look_back_targets(self, frame: int, camera: object, T_base_camera: np.ndarray) -> list[Track]:
+        """Tracks first seen after ``frame`` that project into it: never searched there.
+
+        The forward pass predicts a screw only into the frames after its
+        first detection; a head missed by the seeds in the images before
+        (the LED's glare, the galvanised texture taking the seeds) is looked
+        for there afterwards (:meth:`add_look_back`).
+        """
+        later = [t for t in self.tracks if t.position is not None and t.look_back_misses < self.look_back_max_misses
+                 and min(o.frame for o in t.observations) > frame]
+        _, inside = self._project(later, camera, T_base_camera)
+        return [t for t, ok in zip(later, inside) if ok]
+
+    def add_look_back(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray,
+                      targets: list[Track]) -> list[Candidate]:
+        """Add the views a look-back detection found of ``targets`` in an earlier frame.
+
+        Parameters
+        ----------
+        dets : FrameDetections
+            The frame detected again with the targets' positions predicted.
+        camera : PinholeCamera
+            Raw left camera.
+        T_base_camera : ndarray (4, 4)
+            The frame's pose.
+        targets : list of Track
+            From :meth:`look_back_targets` for this frame; each gains one
+            expected view.
+
+        Returns
+        -------
+        list of Candidate
+            The candidates added (to append to the frame's detections).
+        """
+        pred, _ = self._project(targets, camera, T_base_camera)
+        for t in targets:
+            t.expected += 1
+        # Candidates the forward pass already used in this frame belong to other tracks.
+        used = np.array([[o.candidate.u, o.candidate.v] for t in self.tracks for o in t.observations
+                         if o.frame == dets.index]).reshape(-1, 2)
+        # Only views the right image confirms strongly: the search sits where a
+        # track (perhaps a false one) predicts a head, at the lower predicted
+        # threshold, so the right image must carry the evidence.
+        cands = [c for c in _usable(dets.candidates)
+                 if c.stereo and (c.right_score or -1.0) >= self.look_back_min_right_ncc
+                 and (not len(used) or np.min(np.hypot(*(used - [c.u, c.v]).T)) > self.gate_px)]
+        added = []
+        found = set()
+        for k, j in enumerate(self._associate(cands, pred)):
+            if j >= 0:
+                targets[j].observations.append(Observation(dets.index, cands[k], np.asarray(T_base_camera, float)))
+                targets[j].update_position()
+                added.append(cands[k])
+                found.add(int(j))
+        for j, t in enumerate(targets):
+            t.look_back_misses = 0 if j in found else t.look_back_misses + 1
+        return added
 
     def running_plane_offset(self) -> float | None:
         """The head plane's height above the nominal one from the stereo views so far, or None.
@@ -317,8 +492,10 @@ class ScrewTracker:
         return self._head_level(hs)
 
     def _accept(self, t: Track, plane_offset_m: float = 0.0) -> bool:
-        if t.views < self.min_views or t.confidence < self.min_confidence:
+        if t.confidence < self.min_confidence:
             return False
+        if t.views < self.min_views:
+            return self._accept_single(t, plane_offset_m)
         if t.stereo_views:
             # On the measured head plane: the triangulated height of a head is good
             # to about 0.4 mm at 300 mm (0.25 px disparity); on the simulator's
@@ -344,6 +521,24 @@ class ScrewTracker:
         h = self.motion_height(t)
         return h is not None and abs(h - plane_offset_m) <= self.mono_height_gate_m
 
+    def _accept_single(self, t: Track, plane_offset_m: float) -> bool:
+        """A screw seen in one image: the stereo pair alone must place it on the head plane.
+
+        The pair is a 120 mm baseline at ~290 mm (disparity ~200 px): one
+        frame's triangulated height is good to ~0.4 mm (0.25 px of
+        disparity), the member face is 9.5 mm above the heads. Accepted: a
+        strong match in both images (NCC >= ``single_min_ncc`` left,
+        ``single_min_right_ncc`` right) triangulated within
+        ``single_height_gate_m`` of the measured head plane.
+        """
+        if t.views != 1 or not t.stereo_views:
+            return False
+        c = next(o.candidate for o in t.observations if o.candidate.stereo)
+        if c.score < self.single_min_ncc or (c.right_score or -1.0) < self.single_min_right_ncc:
+            return False
+        h = t.stereo_height(self.head_origin, self.R[:, 2])
+        return h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m
+
     def motion_height(self, t: Track) -> float | None:
         """Height above the head plane of a track, from its motion parallax, metres (None if too few views).
 
@@ -359,7 +554,7 @@ class ScrewTracker:
         x = self.R[:, 0]
         cs = np.array([float(o.T_base_camera[:3, 3] @ x) for o in obs])
         ps = np.array([float(o.candidate.p_base @ x) for o in obs])
-        if np.ptp(cs) < 0.03:
+        if np.ptp(cs) < self.min_mono_travel_m:
             return None
         slope = np.polyfit(cs, ps, 1)[0]
         Z = float(np.median([abs(float((o.T_base_camera[:3, 3] - self.head_origin) @ self.R[:, 2])) for o in obs]))
@@ -388,8 +583,6 @@ class ScrewTracker:
         all_tracks : bool
             Also return the tracks below the map's thresholds (for diagnosis).
         """
-        from .detect import backproject_to_plane
-
         axis = self.R[:, 2]
         merged = self._merged()
         # The plane from the tracks that could be screws (stereo views, enough
@@ -402,16 +595,15 @@ class ScrewTracker:
         for t in tracks:
             pos = t.position
             if self._camera is not None:
-                p = np.array([backproject_to_plane(self._camera, o.T_base_camera, [[o.candidate.u, o.candidate.v]],
-                                                   origin, axis)[0] for o in t.observations])
-                p = p[np.all(np.isfinite(p), axis=1)]
+                p = _on_plane(t.observations, self._camera, origin, axis)
                 if len(p):
                     med = np.median(p, axis=0)
                     near = np.linalg.norm(p - med, axis=1) <= 0.0015
                     pos = p[near].mean(axis=0) if near.any() else med
             T_tool = make_transform(np.column_stack([self.R[:, 0], np.cross(axis, self.R[:, 0]), axis]), pos)
+            evidence = "stereo, one view" if t.views < 2 else ("stereo+motion" if t.stereo_views else "motion")
             out.append(MappedScrew(0, pos, t.views, t.expected, t.stereo_views, t.mean_score,
-                                   t.confidence, axis.copy(), T_tool))
+                                   t.confidence, axis.copy(), T_tool, evidence))
         if not all_tracks:
             # Tracks merge on their nominal-plane positions, which a locator height
             # error spreads with the viewing angle; on the measured plane two

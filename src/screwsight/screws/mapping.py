@@ -17,10 +17,11 @@ import numpy as np
 
 from ..errors import ScrewsightError
 from ..member import MemberEstimate
+from ..transforms import invert_transform
 from .detect import METHODS, FrameDetections, ScrewDetector, detect_paper, to_gray
 from .fusion import MappedScrew, ScrewTracker
 
-__all__ = ["PassResult", "map_pass", "evaluate_pass"]
+__all__ = ["PassResult", "map_pass", "evaluate_pass", "mappable", "pass_coverage", "views_of_points"]
 
 
 @dataclass
@@ -42,6 +43,15 @@ class PassResult:
         The fused 3D map.
     tracker : ScrewTracker
         The fusion state (all tracks, for diagnosis).
+    look_back_seconds : float
+        Time of the look-back sweep (ours), seconds; not in the frames' ``seconds``.
+    stereo_frames : set of int
+        Indices of the frames with a usable right image (the recording's; ours
+        reads it, the paper's detector does not).
+    coverage_m : list of (float, float)
+        Along-member intervals (m from ``member.point`` along its direction)
+        that the pass saw well enough to map (:func:`pass_coverage`): the map
+        claims every screw there; screws outside belong to a neighbouring pass.
     """
 
     method: str
@@ -51,6 +61,15 @@ class PassResult:
     skipped: list[dict] = field(default_factory=list)
     screws: list[MappedScrew] = field(default_factory=list)
     tracker: ScrewTracker | None = None
+    look_back_seconds: float = 0.0
+    stereo_frames: set[int] = field(default_factory=set)
+    coverage_m: list[tuple[float, float]] = field(default_factory=list)
+
+    def coverage_json(self) -> list[dict]:
+        """``coverage_m`` with the intervals' end points on the member line, ``base``."""
+        p, d = self.member.point, self.member.direction
+        return [{"from_m": round(a, 4), "to_m": round(b, 4), "start": [round(float(x), 6) for x in p + a * d],
+                 "end": [round(float(x), 6) for x in p + b * d]} for a, b in self.coverage_m]
 
     @property
     def detect_seconds(self) -> np.ndarray:
@@ -66,6 +85,7 @@ def map_pass(
     detector: ScrewDetector | None = None,
     tracker: ScrewTracker | None = None,
     use_prediction: bool = True,
+    look_back: bool = True,
     head_diameter_m: float = 0.008,
     progress: Callable[[int], None] | None = None,
 ) -> PassResult:
@@ -90,6 +110,10 @@ def map_pass(
         Ours: search the predicted positions of screws already mapped with
         the lower threshold (the paper's "project image 22's candidates into
         image 23").
+    look_back : bool
+        Ours, with ``use_prediction``: after the pass, search every frame
+        again for the screws first detected in a later frame
+        (:func:`_look_back`).
     progress : callable, optional
         Called with the number of frames done.
     """
@@ -99,6 +123,7 @@ def map_pass(
     det = detector or ScrewDetector(head_diameter_m=head_diameter_m)
     trk = tracker or ScrewTracker(m)
     res = PassResult(method, m, tracker=trk)
+    used = []  # (frame, pose, its FrameDetections, right image readable) for the look-back
     for k, f in enumerate(frames):
         idx = int(getattr(f, "index", k))
         T = getattr(f, "T_base_camera", None)
@@ -111,6 +136,7 @@ def map_pass(
         except (ScrewsightError, OSError, ValueError) as exc:
             res.skipped.append({"index": idx, "reason": f"left image unreadable: {exc}"})
             continue
+        right = None
         if method == "paper":
             fd = detect_paper(left, rig.left, T, m, head_diameter_m=head_diameter_m, index=idx)
         else:
@@ -118,31 +144,154 @@ def map_pass(
                 right = to_gray(f.load_right())
             except (ScrewsightError, OSError, ValueError) as exc:
                 # Still usable, without the stereo check.
-                right = None
                 res.skipped.append({"index": idx, "reason": f"right image unreadable, left used alone: {exc}",
                                     "used": True})
-            pred = trk.predicted_positions() if use_prediction else None
+            pred = trk.predicted_points(rig.left, T) if use_prediction else None
             fd = det.detect(left, rig.left, T, m, right_gray=right, rig=rig, predicted_base=pred,
                             plane_offset_m=trk.running_plane_offset(), index=idx)
         trk.update(fd, rig.left, T)
         res.frames.append(fd)
         res.poses[idx] = T
+        # The pass's coverage is the recorded images' geometry, the same for both methods:
+        # the paper's detector does not read the right image, but the recording has it.
+        if method == "paper" or right is not None:
+            res.stereo_frames.add(idx)
+        used.append((f, T, fd, right is not None))
         if progress is not None:
             progress(k + 1)
+    if method == "ours" and use_prediction and look_back:
+        t0 = time.perf_counter()
+        _look_back(used, rig, m, det, trk)
+        res.look_back_seconds = time.perf_counter() - t0
     res.screws = trk.screws()
+    plane = trk.running_plane_offset()
+    head_line = MemberEstimate(trk.head_origin + (plane or 0.0) * trk.R[:, 2], m.direction, m.width_m)
+    res.coverage_m = pass_coverage(res.poses, res.stereo_frames, rig, head_line, head_diameter_m)
     return res
 
 
-def evaluate_pass(result: PassResult, ground_truth: object, camera: object, *,
+def views_of_points(points_base: np.ndarray, head_diameters_m: np.ndarray, poses: dict[int, np.ndarray],
+                    stereo_frames: set[int], rig: object) -> tuple[np.ndarray, np.ndarray]:
+    """How many of a pass's images see each head whole.
+
+    Parameters
+    ----------
+    points_base : ndarray, shape (N, 3)
+        Head-face centres, ``base``.
+    head_diameters_m : ndarray, shape (N,)
+    poses : dict
+        Frame index -> ``T_base_camera`` (left camera) of the frames used.
+    stereo_frames : set of int
+        The frames whose right image was used too.
+    rig : StereoRig
+        Raw cameras and ``T_right_left``.
+
+    Returns
+    -------
+    in_left, in_right : ndarray, shape (N,), int
+        Number of left / right images with the whole head inside.
+    """
+    from ..evaluate.metrics import project_screws
+
+    pts = np.asarray(points_base, dtype=float).reshape(-1, 3)
+    dia = np.asarray(head_diameters_m, dtype=float).reshape(-1)
+    T_left_right = invert_transform(rig.T_right_left)
+    in_left = np.zeros(len(pts), dtype=int)
+    in_right = np.zeros(len(pts), dtype=int)
+    for idx, T in poses.items():
+        in_left += project_screws(pts, dia, rig.left, T)[2]
+        if idx in stereo_frames:
+            in_right += project_screws(pts, dia, rig.right, T @ T_left_right)[2]
+    return in_left, in_right
+
+
+def mappable(in_left: np.ndarray, in_right: np.ndarray) -> np.ndarray:
+    """A head can be mapped: in at least one left image (the detector's) and two images in all.
+
+    One image gives a ray, not a point; two views (one frame's pair, or two
+    frames' left images) place it in 3D without a prior.
+    """
+    return (np.asarray(in_left) >= 1) & (np.asarray(in_left) + np.asarray(in_right) >= 2)
+
+
+def pass_coverage(poses: dict[int, np.ndarray], stereo_frames: set[int], rig: object, head_line: MemberEstimate,
+                  head_diameter_m: float, step_m: float = 0.001) -> list[tuple[float, float]]:
+    """Along-member intervals of a pass where a head would be :func:`mappable`.
+
+    Computed from the camera poses and the rig only (no detection): the robot
+    declares which part of the member its map is complete for, so the next
+    pass (or the mobile base's next stop) can start where this one ends.
+
+    Parameters
+    ----------
+    poses, stereo_frames : as for :func:`views_of_points`
+    head_line : MemberEstimate
+        The line of head centres (the member line on the head plane).
+    head_diameter_m : float
+    step_m : float
+        Sampling step along the member, m.
+
+    Returns
+    -------
+    list of (float, float)
+        ``(from_m, to_m)`` from ``head_line.point`` along its direction, sorted.
+    """
+    if not poses:
+        return []
+    p, d = head_line.point, head_line.direction
+    s_cam = np.array([float((T[:3, 3] - p) @ d) for T in poses.values()])
+    s = np.arange(s_cam.min() - 1.0, s_cam.max() + 1.0 + step_m / 2, step_m)
+    in_l, in_r = views_of_points(p + s[:, None] * d, np.full(len(s), head_diameter_m), poses, stereo_frames, rig)
+    ok = np.concatenate([[False], mappable(in_l, in_r), [False]])
+    edges = np.flatnonzero(np.diff(ok.astype(int)))
+    return [(float(s[a]), float(s[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetector, trk: ScrewTracker) -> None:
+    """Search each frame again, last to first, for the screws first detected after it.
+
+    The forward pass predicts a screw only into the frames after its first
+    detection; a head the seeds missed in the frames before (2-3 images see
+    a screw at 10 images per metre) is looked for there with the predicted
+    threshold and the stereo check. Going backward, a view found in frame k
+    refines the position predicted into frame k - 1. The found views are
+    added to their frame's detections.
+    """
+    plane = trk.running_plane_offset()
+    for f, T, fd, has_right in reversed(used):
+        targets = trk.look_back_targets(fd.index, rig.left, T)
+        if not targets:
+            continue
+        try:
+            left = to_gray(f.load_left())
+            right = to_gray(f.load_right()) if has_right else None
+        except (ScrewsightError, OSError, ValueError):
+            continue  # read once already; a file that vanished since loses only this look
+        again = det.detect(left, rig.left, T, member, right_gray=right, rig=rig,
+                           predicted_base=trk.detector_points(targets, rig.left, T), plane_offset_m=plane,
+                           index=fd.index)
+        fd.candidates.extend(trk.add_look_back(again, rig.left, T, targets))
+
+
+def evaluate_pass(result: PassResult, ground_truth: object, rig: object, *,
                   member_id: int | None = None) -> dict:
     """Per-image protocol, detections per screw and the 3D map against the truth.
+
+    The map's recall is over the member's visible screws in the pass's
+    coverage: the same geometric rule as :func:`pass_coverage`, applied at
+    the true positions (:func:`mappable`: the whole head in at least one left
+    image and in at least two of the pass's images, left or right). A screw
+    in one image only (behind the pass start, where only the left camera
+    reaches) is outside it and belongs to the neighbouring pass; the recall
+    over every screw in at least one left image is reported beside
+    (``in_one_left_image``), so what the rule leaves out stays visible.
 
     Parameters
     ----------
     result : PassResult
     ground_truth : groundtruth.GroundTruth
-    camera : PinholeCamera
-        Raw left camera.
+    rig : StereoRig
+        The raw stereo rig; the per-image protocol uses its left camera.
     member_id : int, optional
         The true member of the pass; by default the one the member line is of
         (:func:`screwsight.evaluate.metrics.match_member`).
@@ -151,34 +300,38 @@ def evaluate_pass(result: PassResult, ground_truth: object, camera: object, *,
     -------
     dict
         ``member_id``, ``per_image`` (:class:`PassScore` as a dict) and ``map``
-        (:class:`MapScore` as a dict).
+        (:class:`MapScore` as a dict plus ``scope``, ``in_one_left_image``,
+        ``screws_in_one_image_only`` and ``errors_mm``).
     """
-    from ..evaluate.metrics import project_screws, match_member, score_map, score_pass
+    from ..evaluate.metrics import match_member, score_map, score_pass
 
     if member_id is None:
         gm = match_member(result.member, ground_truth.members)
         member_id = None if gm is None else int(gm.id)
     t0 = time.perf_counter()
+    camera = rig.left
     per_image = score_pass(result.frames, result.poses, camera, ground_truth.screws, member_id)
     vis = [s for s in ground_truth.screws if s.visible]
     mine = [s for s in vis if member_id is None or s.member_id == member_id]
     pos = np.array([s.position for s in mine], dtype=float).reshape(-1, 3)
     dia = np.array([s.head_diameter for s in mine], dtype=float)
-    seen = np.zeros(len(mine), dtype=int)
-    for T in result.poses.values():
-        _, _, inv = project_screws(pos, dia, camera, T)
-        seen += inv
-    # In scope: fully in view in at least min_views images -- a screw glimpsed
-    # once at the border of one image cannot be confirmed by the motion.
-    need = result.tracker.min_views if result.tracker is not None else 2
-    scope = [s for s, k in zip(mine, seen) if k >= need]
-    others = [s for s in vis if s not in scope]
+    in_left, in_right = views_of_points(pos, dia, result.poses, result.stereo_frames, rig)
     mapped = np.array([s.position for s in result.screws], dtype=float).reshape(-1, 3)
-    ms = score_map(mapped, np.array([s.position for s in scope]).reshape(-1, 3), [int(s.id) for s in scope],
-                   true_other=np.array([s.position for s in others]).reshape(-1, 3))
+
+    def score(in_scope: np.ndarray):
+        scope = [s for s, k in zip(mine, in_scope) if k]
+        others = [s for s in vis if s not in scope]
+        return scope, score_map(mapped, np.array([s.position for s in scope]).reshape(-1, 3),
+                                [int(s.id) for s in scope],
+                                true_other=np.array([s.position for s in others]).reshape(-1, 3))
+
+    scope, ms = score(mappable(in_left, in_right))
+    _, ms1 = score(in_left >= 1)
     mp = ms.to_dict()
-    mp["scope"] = f"visible screws of member {member_id} fully in view in >= {need} pass images"
-    mp["screws_seen_once"] = int(np.sum(seen == 1))
+    mp["scope"] = (f"visible screws of member {member_id} with the whole head in >= 1 left and >= 2 pass images "
+                   "(the pass's coverage)")
+    mp["screws_in_one_image_only"] = int(np.sum(in_left + in_right == 1))
+    mp["in_one_left_image"] = {"true_screws": ms1.n_true, "matched": len(ms1.matched), "recall": ms1.recall}
     mp["errors_mm"] = {str(scope[c].id): round(e * 1e3, 3) for _, c, e in ms.matched}
     return {"member_id": member_id, "per_image": per_image.to_dict(), "map": mp,
             "seconds": time.perf_counter() - t0}

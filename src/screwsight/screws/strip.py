@@ -21,7 +21,7 @@ Frames: the *member frame* has x along the member (its direction), z up
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -86,11 +86,18 @@ class StripWarp:
     valid : ndarray, shape (rows, cols), bool
         True where ``map_uv`` falls inside the image.
     T_base_camera : ndarray, shape (4, 4)
-        Pose of the camera this warp was made for.
+        Pose of the camera this warp is used for.
     camera : object
         That camera (``project``/``backproject``).
     image_size : (int, int)
         ``(width, height)`` of its images, px.
+    nodes : ndarray, shape (M, 2)
+        Strip ``(row, col)`` of the nodes where ``map_uv`` is the exact
+        projection (for :meth:`shifted`), and ``nodes_uv`` (M, 2) their raw pixels.
+    deviation_px : float
+        Largest distance, raw px, between ``map_uv`` and the exact projection
+        of the grid from ``T_base_camera`` at the nodes: 0 for a map made for
+        this pose, at most the tolerance of :meth:`shifted` for a reused one.
     """
 
     origin: np.ndarray
@@ -103,13 +110,16 @@ class StripWarp:
     T_base_camera: np.ndarray
     camera: object
     image_size: tuple[int, int]
+    nodes: np.ndarray
+    nodes_uv: np.ndarray
+    deviation_px: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.valid.shape
 
     def plane_points(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Base-frame points (N, 3) of (sub)pixel strip coordinates."""
+        """Base-frame grid points (N, 3) of (sub)pixel strip coordinates."""
         rows = np.asarray(rows, dtype=float).reshape(-1)
         cols = np.asarray(cols, dtype=float).reshape(-1)
         s = self.s0 + cols * self.res
@@ -118,24 +128,135 @@ class StripWarp:
         return self.origin + s[:, None] * R[:, 0] + t[:, None] * R[:, 1]
 
     def raw_uv(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Raw (distorted) image pixels (N, 2) of strip coordinates, exact projection."""
-        p_cam = transform_points(invert_transform(self.T_base_camera), self.plane_points(rows, cols))
-        return self.camera.project(p_cam, distort=True)
+        """Raw (distorted) image pixels (N, 2) of the grid points, exact projection from ``T_base_camera``."""
+        return _project_base(self.camera, self.T_base_camera, self.plane_points(rows, cols))
 
-    def for_camera(self, T_base_camera: np.ndarray, camera: object) -> StripWarp | None:
-        """The same strip grid as seen by another camera (e.g. the right one of the rig)."""
+    def sampled_uv(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Raw pixels (N, 2) the strip image sampled at (sub)pixel strip coordinates.
+
+        Bilinear in ``map_uv``, in double precision, exactly as
+        ``cv2.remap`` interpolates the image between the map's pixels.
+        """
+        rows = np.minimum(np.maximum(np.asarray(rows, dtype=float).reshape(-1), 0.0), self.shape[0] - 1.0)
+        cols = np.minimum(np.maximum(np.asarray(cols, dtype=float).reshape(-1), 0.0), self.shape[1] - 1.0)
+        r0 = np.minimum(rows.astype(int), self.shape[0] - 2)
+        c0 = np.minimum(cols.astype(int), self.shape[1] - 2)
+        fr = (rows - r0)[:, None]
+        fc = (cols - c0)[:, None]
+        M = self.map_uv
+        top = M[r0, c0] * (1.0 - fc) + M[r0, c0 + 1] * fc
+        bot = M[r0 + 1, c0] * (1.0 - fc) + M[r0 + 1, c0 + 1] * fc
+        return top * (1.0 - fr) + bot * fr
+
+    def locate(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where strip positions are: the raw pixels they sampled and those pixels' rays on the plane.
+
+        Parameters
+        ----------
+        rows, cols : ndarray, shape (N,)
+            (Sub)pixel strip coordinates.
+
+        Returns
+        -------
+        uv_raw : ndarray, shape (N, 2)
+            :meth:`sampled_uv`: the raw pixels the strip image shows there.
+        p_base : ndarray, shape (N, 3)
+            The plane points those raw pixels image from ``T_base_camera``,
+            ``base``: the grid points moved by one Gauss-Newton step so that
+            their exact projection is ``uv_raw`` (the map's Jacobian; the
+            residual, at most ``deviation_px`` before, is then ~1e-4 px). No
+            lens inversion is needed, and the points are the same for a map
+            made for this pose and one reused within :meth:`shifted`'s tolerance.
+            For a map within 1e-3 px of this pose's the grid points are
+            returned as they are (their error, the map's interpolation, is
+            below 0.02 px).
+        """
+        rows = np.asarray(rows, dtype=float).reshape(-1)
+        cols = np.asarray(cols, dtype=float).reshape(-1)
+        if self.deviation_px <= 1e-3:
+            # A map made for this pose (or moved exactly with it): the grid points
+            # are the rays' to the map's own interpolation error (< 0.02 px).
+            return self.sampled_uv(rows, cols), self.plane_points(rows, cols)
+        n = len(rows)
+        uv3 = self.sampled_uv(np.concatenate([rows, rows, rows + 1.0]), np.concatenate([cols, cols + 1.0, cols]))
+        uv, J_c, J_r = uv3[:n], uv3[n:2 * n] - uv3[:n], uv3[2 * n:] - uv3[:n]
+        e = uv - self.raw_uv(rows, cols)
+        det = J_c[:, 0] * J_r[:, 1] - J_c[:, 1] * J_r[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dc = (e[:, 0] * J_r[:, 1] - e[:, 1] * J_r[:, 0]) / det
+            dr = (J_c[:, 0] * e[:, 1] - J_c[:, 1] * e[:, 0]) / det
+        return uv, self.plane_points(rows + dr, cols + dc)
+
+    def for_camera(self, T_base_camera: np.ndarray, camera: object, margin_px: int = 0) -> StripWarp | None:
+        """The same strip grid, ``margin_px`` wider on every side, as seen by another camera.
+
+        Pixel ``(row, col)`` of this warp is pixel ``(row + margin_px, col +
+        margin_px)`` of the returned one (e.g. the right camera of the rig,
+        with room for windows around the left strip's candidates).
+        """
         rows, cols = self.shape
-        return make_strip_warp(self.origin, self.R_base_member, self.s0, self.t0, self.res, rows, cols,
-                               T_base_camera, camera, self.image_size)
+        e = int(margin_px)
+        return make_strip_warp(self.origin, self.R_base_member, self.s0 - e * self.res, self.t0 - e * self.res,
+                               self.res, rows + 2 * e, cols + 2 * e, T_base_camera, camera, self.image_size)
+
+    def shifted(self, T_base_camera: np.ndarray, tol_px: float = 0.1, *, s0: float | None = None) -> StripWarp | None:
+        """This map reused for the camera at another pose of the same pass, or None.
+
+        A camera moved along the member at the same height, lateral offset
+        and orientation sees the head plane exactly as before, moved: the
+        same ``map_uv`` serves a grid moved by the camera's displacement
+        along the member (``s0``). Along a straight pass the map is so made
+        once. The rest of the pose (across, height, rotation) is checked
+        where the map is exact (its nodes): if the moved grid projects there
+        more than ``tol_px`` raw px from the map, None (the caller makes a
+        new map). The grid stays where it was across the member (``t0``):
+        the strip's rows keep their phase to the member's centre line, which
+        the subpixel peaks are sensitive to (a separable parabola on the NCC
+        is biased by up to 0.15 px between pixel phases).
+
+        Parameters
+        ----------
+        T_base_camera : ndarray (4, 4)
+            The new camera pose, ``base``.
+        tol_px : float
+            Largest reprojection difference accepted at the nodes, raw px.
+        s0 : float, optional
+            The moved grid's origin along the member; by default this grid's
+            moved by the camera's displacement (the right strip of a rig takes
+            the left one's, so that the two grids stay aligned pixel for pixel).
+        """
+        T = np.asarray(T_base_camera, dtype=float)
+        if s0 is None:
+            s0 = self.s0 + float(self.R_base_member[:, 0] @ (T[:3, 3] - self.T_base_camera[:3, 3]))
+        out = replace(self, s0=float(s0), T_base_camera=T)
+        uv = out.raw_uv(self.nodes[:, 0], self.nodes[:, 1])
+        dev = float(np.max(np.abs(uv - self.nodes_uv))) if len(uv) else np.inf
+        if not dev <= tol_px:
+            return None
+        out.deviation_px = dev
+        return out
 
     def warp(self, gray: np.ndarray) -> np.ndarray:
         """Resample a raw grayscale image (H, W) onto the strip grid, float32 (rows, cols)."""
         import cv2
 
         # Remap the 8-bit image (no full-frame float copy); only the strip becomes float.
+        # (Float maps: in OpenCV 5 they remap faster than fixed-point ones.)
         out = cv2.remap(np.ascontiguousarray(gray), self.map_uv, None, cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
-        return out if out.dtype == np.float32 else out.astype(np.float32)
+        return out.astype(np.float32)
+
+    def warp_windows(self, gray: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int) -> np.ndarray:
+        """Windows of the strip image of a raw image: (K, h, w) float32, window k at ``[rows[k], cols[k]]``.
+
+        Only those pixels are resampled: their map pieces are stacked and
+        remapped in one call.
+        """
+        import cv2
+
+        maps = np.concatenate([self.map_uv[r: r + h, c: c + w] for r, c in zip(rows, cols)], axis=0)
+        out = cv2.remap(np.ascontiguousarray(gray), maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.astype(np.float32).reshape(len(rows), h, w)
 
 
 def _project_base(camera: object, T_base_camera: np.ndarray, p_base: np.ndarray) -> np.ndarray:
@@ -250,15 +371,22 @@ def make_strip_warp(
     sg = s0 + cc.ravel() * res_m
     tg = t0 + rr.ravel() * res_m
     pts = origin + sg[:, None] * R[:, 0] + tg[:, None] * R[:, 1]
-    coarse = _project_base(camera, T_base_camera, pts).reshape(nr, nc, 2).astype(np.float32)
-    coarse = np.nan_to_num(coarse, nan=-1e6)
+    coarse64 = np.nan_to_num(_project_base(camera, T_base_camera, pts).reshape(nr, nc, 2), nan=-1e6)
+    coarse = coarse64.astype(np.float32)
     fx, fy = _fractional_grid(rows, cols)
     map_uv = cv2.remap(coarse, fx, fy, cv2.INTER_LINEAR)
     valid = cv2.inRange(map_uv, (0.0, 0.0), (float(w - 1), float(h - 1))).astype(bool)
     if not valid.any():
         return None
+    # Nodes for StripWarp.shifted: those of the first, middle and last node rows,
+    # every fourth column, inside the image (the map's shape is what changes at the ends).
+    pick = np.zeros((nr, nc), dtype=bool)
+    pick[[0, nr // 2, nr - 1], ::4] = True
+    pick[[0, nr // 2, nr - 1], -1] = True
+    pick &= (coarse[..., 0] >= 0) & (coarse[..., 0] <= w - 1) & (coarse[..., 1] >= 0) & (coarse[..., 1] <= h - 1)
+    nodes = np.column_stack([rr[pick], cc[pick]]).astype(float)
     return StripWarp(origin, R, s0, t0, res_m, map_uv, valid, np.asarray(T_base_camera, dtype=float), camera,
-                     (w, h))
+                     (w, h), nodes, coarse64[pick])
 
 
 def strip_polygon_px(

@@ -8,7 +8,7 @@ import pytest
 from screwsight.sim.camera import bumblebee2_rig
 from screwsight.member import MemberEstimate
 from screwsight.screws import ScrewDetector, detect_paper
-from screwsight.screws.strip import BOARD_THICKNESS_M, member_axes
+from screwsight.screws.strip import BOARD_THICKNESS_M
 from screwsight.screws.synthetic import SyntheticScrew, project_base, render_member_view, screw_positions_along
 from screwsight.transforms import invert_transform, look_at_rotation, make_transform
 
@@ -35,7 +35,7 @@ def scene():
 
 
 def MEMBER_lateral(t: float) -> np.ndarray:
-    return t * member_axes(MEMBER)[:, 1]
+    return t * MEMBER.R_base_member()[:, 1]
 
 
 def stereo(rig, T, screws, seed=0):

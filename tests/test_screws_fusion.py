@@ -10,7 +10,6 @@ import pytest
 from screwsight.member import MemberEstimate
 from screwsight.screws import ScrewDetector, ScrewTracker, map_pass
 from screwsight.screws.detect import Candidate
-from screwsight.screws.strip import member_axes
 from screwsight.screws.synthetic import SyntheticScrew, render_member_view, screw_positions_along
 from screwsight.sim.camera import bumblebee2_rig
 from screwsight.transforms import check_rigid, invert_transform, look_at_rotation, make_transform
@@ -65,7 +64,7 @@ def test_map_recovers_every_screw_once(rig, truth, frames):
         assert s.views >= 3 and 0 < s.confidence <= 1
         T = check_rigid(s.T_base_tool)
         assert np.allclose(T[:3, 3], s.position)
-        assert np.allclose(T[:3, 2], member_axes(MEMBER)[:, 2])  # bit advances into the ceiling
+        assert np.allclose(T[:3, 2], MEMBER.R_base_member()[:, 2])  # bit advances into the ceiling
 
 
 def test_single_frame_false_alarm_is_not_mapped(rig, truth, frames):
@@ -167,7 +166,7 @@ def _view(rig, T, p, *, score=0.8, right=0.8, p_stereo=None, index=0):
     from screwsight.screws.detect import FrameDetections, backproject_to_plane
 
     uv = rig.left.project((invert_transform(T) @ np.append(p, 1))[:3][None])[0]
-    R = member_axes(MEMBER)
+    R = MEMBER.R_base_member()
     p_base = backproject_to_plane(rig.left, T, uv[None], MEMBER.point - 0.0095 * R[:, 2], R[:, 2])[0]
     stereo = p_stereo is not None
     c = Candidate(float(uv[0]), float(uv[1]), score, True, p_base, stereo, right if stereo else None,
@@ -191,7 +190,7 @@ def test_single_view_needs_a_strong_stereo_match_on_the_head_plane(rig, score, r
     trk = ScrewTracker(MEMBER)
     T = _up(0.0)
     p = screw_positions_along(MEMBER, [0.15])[0]  # near the image's end: expected in this one frame only
-    trk.update(_view(rig, T, p, score=score, right=right, p_stereo=p - dh * member_axes(MEMBER)[:, 2]), rig.left, T)
+    trk.update(_view(rig, T, p, score=score, right=right, p_stereo=p - dh * MEMBER.R_base_member()[:, 2]), rig.left, T)
     out = trk.screws()
     assert len(out) == int(mapped)
     if mapped:
@@ -220,7 +219,7 @@ def test_single_view_of_a_screw_expected_in_many_images_is_not_mapped(rig):
 ])
 def test_two_left_views_short_travel(rig, travel_m, dz, mapped):
     trk = ScrewTracker(MEMBER)
-    p = screw_positions_along(MEMBER, [-0.15])[0] + dz * member_axes(MEMBER)[:, 2]
+    p = screw_positions_along(MEMBER, [-0.15])[0] + dz * MEMBER.R_base_member()[:, 2]
     for k, x in enumerate([0.0, travel_m]):
         T = _up(x)
         trk.update(_view(rig, T, p, score=0.75, index=k), rig.left, T)

@@ -9,7 +9,6 @@ from screwsight.groundtruth import Member
 from screwsight.member import MemberEstimate
 from screwsight.screws.strip import (
     BOARD_THICKNESS_M,
-    member_axes,
     points_in_polygon,
     strip_polygon_px,
     strip_warp,
@@ -35,7 +34,7 @@ def test_member_line_from_gt_member_and_dict():
     g = Member(3, "joist", np.array([0.0, 0, 1.5]), np.array([2.0, 0, 1.5]), 0.025, 0.019)
     m = MemberEstimate.from_any(g)
     assert np.allclose(m.point, [1.0, 0, 1.5]) and np.allclose(m.direction, [1, 0, 0]) and m.width_m == 0.025
-    R = member_axes(m)
+    R = m.R_base_member()
     assert np.allclose(R.T @ R, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     assert np.allclose(R[:, 2], [0, 0, 1])  # face normal up, into the ceiling
 
@@ -62,7 +61,7 @@ def test_warp_pixels_are_head_plane_points(setup):
     cam, m, T = setup
     w = strip_warp(m, T, cam, cam.size)
     p = w.plane_points(np.array([10.0, 30.5]), np.array([100.0, 200.25]))
-    R = member_axes(m)
+    R = m.R_base_member()
     heights = (p - m.point) @ R[:, 2]
     assert np.allclose(heights, -BOARD_THICKNESS_M, atol=1e-12)
     assert np.allclose(w.raw_uv(np.array([10.0, 30.5]), np.array([100.0, 200.25])), project_base(cam, T, p), atol=1e-9)
@@ -74,7 +73,7 @@ def test_warp_pixels_are_head_plane_points(setup):
 def test_strip_polygon_is_the_member_face(setup):
     cam, m, T = setup
     poly = strip_polygon_px(m, T, cam)
-    R = member_axes(m)
+    R = m.R_base_member()
     s = np.linspace(-0.1, 0.1, 9)
     on = m.point + s[:, None] * R[:, 0]
     inside = points_in_polygon(project_base(cam, T, on + 0.010 * R[:, 1]), poly)
@@ -98,7 +97,7 @@ def _moved(T: np.ndarray, d_base: np.ndarray) -> np.ndarray:
 def test_shifted_map_is_exact_for_a_move_parallel_to_the_plane(setup):
     cam, m, T = setup
     w = strip_warp(m, T, cam, cam.size)
-    R = member_axes(m)
+    R = m.R_base_member()
     # 12 cm along the member: the same view of the plane, moved
     T2 = _moved(T, 0.12 * R[:, 0])
     w2 = w.shifted(T2)
@@ -116,7 +115,7 @@ def test_shifted_map_is_exact_for_a_move_parallel_to_the_plane(setup):
 def test_shifted_refuses_another_view(setup):
     cam, m, T = setup
     w = strip_warp(m, T, cam, cam.size)
-    R = member_axes(m)
+    R = m.R_base_member()
     # 1 cm higher: the plane's scale changes by 3 %, ~6 px at the strip's ends
     assert w.shifted(_moved(T, 0.01 * R[:, 2])) is None
     # 0.4 mm across: the grid keeps its rows on the member, the view moved 0.7 px
@@ -129,7 +128,7 @@ def test_shifted_refuses_another_view(setup):
 def test_locate_puts_points_on_the_rays_of_the_sampled_pixels(setup):
     cam, m, T = setup
     w = strip_warp(m, T, cam, cam.size)
-    R = member_axes(m)
+    R = m.R_base_member()
     # 0.04 mm across: within the reuse tolerance, but the map is no longer exact
     w2 = w.shifted(_moved(T, 0.00004 * R[:, 1]))
     assert w2 is not None and 0.01 < w2.deviation_px < 0.1

@@ -52,7 +52,6 @@ from ..transforms import invert_transform
 from .strip import (
     BOARD_THICKNESS_M,
     StripWarp,
-    member_axes,
     points_in_polygon,
     strip_polygon_px,
     strip_warp,
@@ -238,7 +237,7 @@ def detect_paper(
 
     t_start = time.perf_counter()
     m = MemberEstimate.from_any(member)
-    R = member_axes(m)
+    R = m.R_base_member()
     T = np.asarray(T_base_camera, dtype=float)
     dist = abs(float((T[:3, 3] - m.point) @ R[:, 2]))
     tpl = paper_template(head_diameter_px(head_diameter_m, dist, camera.fx))

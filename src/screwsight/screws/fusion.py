@@ -45,7 +45,7 @@ import numpy as np
 from ..member import MemberEstimate
 from ..transforms import invert_transform, make_transform, transform_points
 from .detect import Candidate, FrameDetections
-from .strip import BOARD_THICKNESS_M, member_axes
+from .strip import BOARD_THICKNESS_M
 
 __all__ = ["Observation", "Track", "MappedScrew", "ScrewTracker"]
 
@@ -263,7 +263,7 @@ class ScrewTracker:
                  look_back_min_right_ncc: float = 0.7, look_back_max_misses: int = 2,
                  min_mono_travel_m: float = 0.019) -> None:
         self.member = MemberEstimate.from_any(member)
-        self.R = member_axes(self.member)
+        self.R = self.member.R_base_member()
         self.gate_px = float(gate_px)
         self.merge_m = float(merge_m)
         self.min_views = int(min_views)

@@ -30,7 +30,6 @@ from ..transforms import invert_transform, transform_points
 
 __all__ = [
     "BOARD_THICKNESS_M",
-    "member_axes",
     "StripWarp",
     "strip_warp",
     "make_strip_warp",
@@ -48,22 +47,6 @@ BOARD_THICKNESS_M = 0.0095
 _MAP_STEP = 8
 
 
-def member_axes(member: MemberEstimate) -> np.ndarray:
-    """Rotation ``R_base_member`` (3, 3): columns x (along), y (across), z (face normal, up).
-
-    The face normal is the unit vector perpendicular to the member closest to
-    base +z: the underside of a ceiling member faces the floor.
-    """
-    x = member.direction
-    z = np.array([0.0, 0.0, 1.0]) - x * x[2]
-    nz = np.linalg.norm(z)
-    if nz < 1e-6:
-        raise ValueError("member is vertical: no underside face")
-    z = z / nz
-    y = np.cross(z, x)
-    return np.column_stack([x, y, z])
-
-
 @dataclass
 class StripWarp:
     """The screw-head plane of one frame, resampled on a metric grid.
@@ -76,7 +59,7 @@ class StripWarp:
     origin : ndarray, shape (3,)
         Head-plane point below ``member.point``, ``base``.
     R_base_member : ndarray, shape (3, 3)
-        Member axes (see :func:`member_axes`).
+        Member axes (``MemberEstimate.R_base_member``).
     s0, t0 : float
         Along- and across-member coordinates of pixel (0, 0), metres.
     res : float
@@ -302,7 +285,7 @@ def strip_warp(
         of the centre line that projects inside the image.
     """
     m = MemberEstimate.from_any(member)
-    R = member_axes(m)
+    R = m.R_base_member()
     origin = m.point - board_thickness_m * R[:, 2]
     w, h = int(image_size[0]), int(image_size[1])
     if half_width_m is None:
@@ -412,7 +395,7 @@ def strip_polygon_px(
         Raw pixel vertices, or None if the face is not in front of the camera.
     """
     m = MemberEstimate.from_any(member)
-    R = member_axes(m)
+    R = m.R_base_member()
     half = (m.width_m if width_m is None else width_m) / 2
     T = np.asarray(T_base_camera, dtype=float)
     sc = float((T[:3, 3] - m.point) @ R[:, 0])

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..member import MemberEstimate
 from ..transforms import invert_transform, transform_points
-from .strip import BOARD_THICKNESS_M, member_axes
+from .strip import BOARD_THICKNESS_M
 
 __all__ = ["SyntheticScrew", "render_member_view", "screw_positions_along", "project_base"]
 
@@ -36,7 +36,7 @@ def screw_positions_along(member: object, s_values: np.ndarray, t_m: float = 0.0
                           board_thickness_m: float = BOARD_THICKNESS_M) -> np.ndarray:
     """Head-face centres (N, 3) in ``base`` at along-member offsets ``s_values`` (m)."""
     m = MemberEstimate.from_any(member)
-    R = member_axes(m)
+    R = m.R_base_member()
     s = np.asarray(s_values, dtype=float).reshape(-1)
     return m.point - board_thickness_m * R[:, 2] + s[:, None] * R[:, 0] + t_m * R[:, 1]
 
@@ -89,7 +89,7 @@ def render_member_view(
         Gaussian sensor noise, grey levels.
     """
     m = MemberEstimate.from_any(member)
-    R = member_axes(m)
+    R = m.R_base_member()
     T = np.asarray(T_base_camera, dtype=float)
     rays_cam = _rays(camera)
     d = rays_cam @ T[:3, :3].T  # ray directions in base

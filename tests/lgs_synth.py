@@ -39,7 +39,8 @@ def _texture(seed: int = 1, n: int = 512) -> np.ndarray:
 
 
 def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_level=(40, 120), screws=(),
-                screw_radius=0.004, noise=2.0, seed=0, ss=2, face_texture=0.0):
+                screw_radius=0.004, noise=2.0, seed=0, ss=2, face_texture=0.0, face_shading=None,
+                screw_levels=(250, 120)):
     """Raw (distorted) uint8 grey left and right images.
 
     members : list of (start (3,), end (3,), width) with start/end the face's centre line.
@@ -47,6 +48,12 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
     face_texture : float
         Amplitude (grey levels, +-) of a texture on the member faces (the
         galvanised spangle); 0 for a uniform face.
+    face_shading : (float, float), optional
+        Gain of the first member's face (and of the screw heads on it) at its
+        start and at its end, linear in between (a lamp's falloff along the
+        member); None for none.
+    screw_levels : (float, float)
+        Grey levels of a head's rim and of its recess (times the shading).
     """
     rng = np.random.default_rng(seed)
     tex = _texture(seed + 1)
@@ -74,6 +81,7 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
         iv = (P[:, 1] * 400).astype(int) % tex.shape[0]
         img[:] = slab_level[0] + (slab_level[1] - slab_level[0]) * tex[iv, iu]
         depth = ts
+        gain = None
         for k, (s, e, w) in enumerate(members):
             s, e = np.asarray(s, float), np.asarray(e, float)
             zf = s[2]
@@ -91,6 +99,11 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
                 img[hit] = face_level + face_texture * (2 * tex[jv, ju] - 1)
             else:
                 img[hit] = face_level
+            if k == 0 and face_shading is not None:
+                L_m = np.linalg.norm(e - s)
+                gain = lambda q, s=s, ax=ax, L_m=L_m: face_shading[0] + (face_shading[1] - face_shading[0]) * np.clip(
+                    (q - s) @ ax / L_m, 0.0, 1.0)
+                img[hit] *= gain(P[hit])
             depth = np.where(hit, tf, depth)
         for p in screws:
             p = np.asarray(p, float)
@@ -98,8 +111,9 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
             P = c + tf[:, None] * d
             r = np.linalg.norm(P[:, :2] - p[:2], axis=1)
             hit = r <= screw_radius
-            img[hit] = 250
-            img[hit & (r < screw_radius * 0.5)] = 120
+            k_ = 1.0 if gain is None else gain(p[None])[0]
+            img[hit] = screw_levels[0] * k_
+            img[hit & (r < screw_radius * 0.5)] = screw_levels[1] * k_
         img = img.reshape(H, ss, W, ss).mean(axis=(1, 3))
         img = img + rng.normal(0, noise, img.shape)
         out.append(np.clip(img, 0, 255).astype(np.uint8))

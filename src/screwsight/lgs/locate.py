@@ -24,7 +24,8 @@ from ..member import MemberEstimate
 from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
-from .robust import RobustParams, _gradients, _sobel, find_edges, find_pairs, match_band, refine_edge
+from .robust import (RobustParams, _gradients, _sobel, find_edges, find_pairs, find_partner_pairs, match_band,
+                     refine_edge)
 
 __all__ = [
     "MemberEstimate",
@@ -330,15 +331,20 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     if not edges:
         return _not_found("no long straight edges in view (no member, or seen end-on)", "robust", horizontal,
                           timings)
-    if not pairs:
-        return _not_found(f"{len(edges)} long edges but no member-like pair of parallel edges", "robust",
-                          horizontal, timings, lines=lines)
     centre = np.array([(W - 1) / 2.0, (H - 1) / 2.0])
     pairs.sort(key=lambda p: p.distance_to(centre))
     # The operator aims the camera at the member: it crosses near the centre.
     max_d = params.max_centre_frac * min(W, H)
     near = [p for p in pairs if p.distance_to(centre) <= max_d]
-    if not near:
+    # Tier 2, only when the Hough edges' pairs give no member: pairs of an
+    # edge near the centre and a partner searched for it along its normal
+    # (a dim edge, or one broken by a crossing duct, that the Hough seeds
+    # missed).
+    partners = None if near else find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
+    if not pairs and not partners:
+        return _not_found(f"{len(edges)} long edges but no member-like pair of parallel edges", "robust",
+                          horizontal, timings, lines=lines)
+    if not near and not partners:
         return _not_found(f"no member-like pair of edges within {max_d:.0f} px of the image centre", "robust",
                           horizontal, timings, lines=lines)
     # Clean pairs (both edges straight to a fraction of a pixel) first.
@@ -352,11 +358,19 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     verified: list[dict] = []
     rejected: list[str] = []
     best_dist = np.inf
-    queue = [(0, p) for p in clean] + [(1, p) for p in rest]
-    tried = 0
+    # The None marks where tier 2 joins the queue (found only when needed).
+    queue = [(0, p) for p in clean] + [(1, p) for p in rest] + [(2, None)]
+    tried = [0, 0, 0]
     for tier, rp in queue:
-        if tried >= params.max_candidates:
-            break
+        if rp is None:
+            if verified:
+                break
+            if partners is None:
+                partners = find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
+            queue.extend((2, p) for p in partners)
+            continue
+        if tried[tier] >= params.max_candidates:
+            continue
         dist_c = rp.distance_to(centre)
         if dist_c > best_dist + params.ambiguity_px:
             if tier == 0:
@@ -364,7 +378,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             break
         if tier == 1 and verified:
             break  # a clean pair was verified: no need for the rest
-        tried += 1
+        tried[tier] += 1
         # Second, full-density refinement of the two edges over the pair's overlap.
         a = refine_edge(rp.a, gxl, gyl, params, _overlap_on(rp.a, rp))
         b = refine_edge(rp.b, gxl, gyl, params, _overlap_on(rp.b, rp))
@@ -402,8 +416,9 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if 0.5 * rp.width_px - params.edge_margin_px > 1.0:
             bi = match_band(fl2, fr2, gxr2, gyr2, rp.centre_p, rp.centre_d, rp.overlap,
                             0.5 * rp.width_px - params.edge_margin_px, prm,
-                            (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), 0.0)
-        if bi is not None and np.isfinite(bi.disparity).sum() >= (2 if horizontal else MIN_POINTS_3D):
+                            (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), 0.0,
+                            head_radius_px=0.5 * params.screw_head_diameter_m * bm.coarse_disparity / geom.B)
+        if bi is not None and np.isfinite(bi.disparity).sum() >= MIN_POINTS_3D:
             use = bi
         else:
             # No face texture (or no face inside at this distance): the
@@ -414,7 +429,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                                      (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), excl), "edges"
         ok = np.isfinite(use.disparity)
         uv3, d3 = use.uv[ok], use.disparity[ok]
-        if len(d3) < (2 if horizontal else MIN_POINTS_3D):
+        if len(d3) < MIN_POINTS_3D:
             rejected.append(f"{len(d3)} stereo points on the band")
             continue
         P = geom.points(uv3, d3)
@@ -427,7 +442,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         except ValueError as exc:
             rejected.append(str(exc))
             continue
-        if inl.sum() < (2 if horizontal else MIN_POINTS_3D):
+        if inl.sum() < MIN_POINTS_3D:
             rejected.append(f"{int(inl.sum())} consistent 3D points")
             continue
         # A face is one surface: a good part of its points (RobustParams.
@@ -449,6 +464,34 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if not np.isfinite(w_m) or min(rel) > 0:
             rejected.append(f"face width {w_m * 1e3:.1f} mm is not a member's")
             continue
+        # The width prior kept the coarse search off the depths a face this
+        # wide in px cannot be at. A band that matches BETTER farther away
+        # (a shadow or a mark on the slab, whose true depth makes it far
+        # wider than a member) has had a false match picked in range.
+        if d_lo > prm.min_disparity_px + 3.0:
+            far = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm,
+                             (prm.min_disparity_px, d_lo), excl, coarse_only=True)
+            if far.coarse_zncc > bm.coarse_zncc:
+                rejected.append(f"the band matches better farther than its width allows (ZNCC "
+                                f"{far.coarse_zncc:.2f} at {far.coarse_disparity:.0f} px, {bm.coarse_zncc:.2f} "
+                                f"at {bm.coarse_disparity:.0f} px)")
+                continue
+        # A member hangs below what is beside it (its own sides, the channels,
+        # the slab): beside at least one of its edges the view goes farther.
+        # A shadow or a mark on the slab has the slab on both sides.
+        cn_ = np.array([-rp.centre_d[1], rp.centre_d[0]])
+        hs = 0.25 * rp.width_px + 1.0
+        relief = []
+        for sgn in (1.0, -1.0):
+            side = match_band(fl, fr, None, None, rp.centre_p + sgn * (half + 1.0 + hs) * cn_, rp.centre_d,
+                              rp.overlap, hs, prm, (prm.min_disparity_px, bm.coarse_disparity + 2.0), 0.0,
+                              coarse_only=True)
+            if side.coarse_zncc >= params.min_band_zncc:
+                relief.append(bm.coarse_disparity - side.coarse_disparity)
+        if not relief or max(relief) < params.min_relief_px:
+            rejected.append("nothing beside the band is farther than it"
+                            + (f" ({max(relief):.0f} px)" if relief else " (neither side matches)"))
+            continue
         res = float(np.sqrt(np.mean(np.linalg.norm((P[inl] - q) - np.outer((P[inl] - q) @ v, v), axis=1) ** 2)))
         verified.append(dict(pair=rp, a=a, b=b, q=q, v=v, inl=inl, w_m=w_m, res=res, dist=dist_c, seg=seg,
                              n_pts=int(inl.sum()), bm=bm, source=source))
@@ -465,10 +508,17 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     verified = [c for c in verified if c["q"][2] - lowest < params.above_margin_m]
     verified.sort(key=lambda c: c["dist"])
     best = verified[0]
+    # One member measured through two pairs of edges: the pair with the
+    # straighter edges locates it better (a bend's shading or a crossing
+    # strip bends the other's).
+    same = [c for c in verified if c["dist"] - best["dist"] <= params.ambiguity_px and _same_member(best, c)]
+    best = min(same, key=lambda c: max(c["a"].residual_px, c["b"].residual_px))
     group = [geom.polyline_raw(best["a"].endpoints()), geom.polyline_raw(best["b"].endpoints())]
     seg_raw = geom.to_raw(best["seg"])
-    for other in verified[1:]:
-        if other["dist"] - best["dist"] > params.ambiguity_px:
+    for other in verified:
+        if other is best:
+            continue
+        if other["dist"] - verified[0]["dist"] > params.ambiguity_px:
             break
         if not _same_member(best, other):
             return _not_found(

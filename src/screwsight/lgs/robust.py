@@ -14,9 +14,11 @@ this one looks for things shaped like a member:
 3. stereo on the band between the two edges (:func:`match_band`): ZNCC of
    the whole band against the right image shifted along the rows (is it a
    surface, at what disparity), then the disparity from the face's inside
-   in chunks by Gauss-Newton with gain and offset, without the screws'
-   central strip, with an error that includes the aperture of edges along
-   the rows;
+   in chunks by Gauss-Newton with gain and offset, without the screw heads
+   (found against the face beside them, :func:`_mask_heads`), with an error
+   that includes the aperture of edges along the rows; when no pair of the
+   Hough edges is a member, partners of the edges near the centre searched
+   along their normals (:func:`find_partner_edges`, :func:`find_partner_pairs`);
 4. the member-likeness test in the locator: the face's width in metres must
    match an expected width, the lowest candidates win over ones above them,
    and the candidate nearest the image centre among those that pass is the
@@ -39,6 +41,8 @@ __all__ = [
     "find_edges",
     "refine_edge",
     "find_pairs",
+    "find_partner_edges",
+    "find_partner_pairs",
     "match_band",
     "sample_image",
 ]
@@ -142,17 +146,32 @@ class RobustParams:
         edges (two members, a member and a shadow) spans surfaces at
         different depths and matches nowhere that well.
     outlier_mad : float
-        Inside the face, grey levels more than 2 robust standard deviations
-        (MAD) from the face's median are left out of the fine match: screw
-        heads (bright zinc or dark phosphate discs 9.5 mm below the face,
-        0.56 px more disparity at 1 m) and glints would otherwise pull the
-        face's disparity toward the camera. (3 let the heads' fainter rims
-        through: in the Table 1 runs the face disparity came out 0.1-0.3 px
-        too large, 2-7 mm of height.)
+        In the edges' band (the fallback when the face's inside gives no
+        depth), grey levels of its central part more than 2 robust standard
+        deviations (MAD) from its median are left out of the fine match
+        (screw heads, glints).
+    head_mad : float
+        Inside the face, a sample more than 3 robust standard deviations from
+        the median of its own offset across the band before and after it
+        (:func:`_mask_heads`) is a screw head (bright zinc or dark phosphate,
+        9.5 mm below the face, 0.56 px more disparity at 1 m) or a glint, and
+        is left out with its halo. Against that local reference the face's
+        own texture is a few grey levels; the heads of Table 1 runs A8 and B2
+        stand out by 3.5-13 MAD of the centre line's profile. (The earlier
+        rule, 2 MAD from the whole band's median, missed most heads in the
+        dim part of a shaded face, and tested only a central strip that is
+        empty on faces under 10 px wide: the face disparity came out
+        0.2-0.3 px too large, -4 to -8.5 mm of height, in 9 of the 55 runs.)
+    screw_head_diameter_m : float
+        The largest head diameter, 8.5 mm (heads of 7-8.5 mm); with the
+        band's coarse depth it sets a head's radius in px for the mask.
     outlier_halo_px : float
-        Samples within 3 px (along and across the band) of such an outlier
-        are left out too: the blurred halo of a head (the sensor's blur plus
-        our 1 px smoothing) still carries the head's disparity.
+        Samples within a head's radius plus 3 px (along and across the band)
+        of a head sample are left out too: the rest of the disc and the
+        blurred halo of a head (the sensor's blur plus our smoothing) still
+        carry the head's disparity. With the true heads' positions projected
+        into the Table 1 images, masking each disc plus 2 px removed the face
+        disparity's bias (+0.2-0.5 px to -0.02-+0.1 px).
     screw_strip_frac : float
         Half-width, as a fraction of the face width, of the central strip
         (the screws' row) left out when the depth falls back to the edges'
@@ -210,6 +229,22 @@ class RobustParams:
     coarse_along_px : float
         Sample spacing along the band in the coarse search: 4 px (the band
         is smooth along the member; the fine stage samples every px).
+    min_relief_px : float
+        A member hangs below what is beside it: the band just outside at
+        least one of its edges (a quarter of its width wide, where it matches
+        the right image) must be 1.5 px of disparity farther than the band
+        (25 mm at 1 m; the slab is 0.1 m or more above a joist's face, 5 px;
+        the coarse disparities are whole px). A shadow or a mark on the slab,
+        or a pattern on a duct, has the same surface on both sides. (A band
+        over the slab 0.12 m above the joists, 53 mm wide there, passed
+        every other check in a benchmark view of case C once the rest of the
+        candidates were given their own tries.)
+    max_partners_per_side : int
+        When no pair of the Hough edges passes the stereo checks, each edge
+        near the centre is given partners searched along its normal
+        (:func:`find_partner_edges`): the 2 nearest on each side (the
+        nearest is the face's other edge; the second allows a double
+        joist's seam or a screw row that interrupts the first).
     section_px : float
         Length of the sections of the coarse search: 100 px, over which the
         disparity of a member seen 10 deg obliquely at 1 m changes by under
@@ -259,6 +294,10 @@ class RobustParams:
     min_inlier_frac: float = 0.2
     coarse_step_px: int = 2
     coarse_along_px: float = 4.0
+    max_partners_per_side: int = 2
+    head_mad: float = 3.0
+    screw_head_diameter_m: float = 0.0085
+    min_relief_px: float = 1.5
 
 
 @dataclass
@@ -914,7 +953,8 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
                centre_p: np.ndarray,
                centre_d: np.ndarray, s_range: tuple[float, float], half_width_px: float,
                params: RobustParams = RobustParams(), d_range: tuple[float, float] | None = None,
-               exclude_centre_px: float = 0.0, coarse_only: bool = False) -> BandMatch:
+               exclude_centre_px: float = 0.0, coarse_only: bool = False,
+               head_radius_px: float = 0.0) -> BandMatch:
     """Disparity along a band of the rectified pair.
 
     1. Coarse: ZNCC of the whole band (every 4th px along it) against the
@@ -947,6 +987,12 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         centre line (where screw heads are), px.
     coarse_only : bool
         Stop after the coarse stage (no chunk disparities).
+    head_radius_px : float
+        Radius of a screw head in the image, px. Above 0 (the face's inside),
+        the heads are found against the face beside them at the same place
+        along the band and left out with their halo (:func:`_mask_heads`);
+        0 (a band with its edges) leaves out the grey levels far from the
+        band's median.
 
     Returns
     -------
@@ -1043,7 +1089,9 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     # the face by several mm (0.5 px of disparity at 1 m), so the central
     # strip they occupy is left out.
     Lf = np.where(rr < exclude_centre_px, np.nan, Lf)
-    if inner.any():
+    if head_radius_px > 0:
+        Lf = _mask_heads(Lf.reshape(nchunk * len(sf), len(r)), head_radius_px, params).reshape(nchunk, -1)
+    elif inner.any():
         vals = Lf[inner & np.isfinite(Lf)]
         if len(vals) > 20:
             med = _median(vals)
@@ -1135,3 +1183,210 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     uv = centre_p + s_meas[:, None] * centre_d
     return BandMatch(uv, np.where(accept, d, np.nan), zncc, coarse, coarse_z, extras={"sigma": sigma, "aperture": aperture})
 
+
+def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_px: tuple[float, float],
+                       params: RobustParams = RobustParams()) -> list[EdgeLine]:
+    """Edges parallel to ``edge``, of the opposite polarity, searched along its normal.
+
+    The Hough seeds of :func:`find_edges` are the strongest lines of the whole
+    image; a member's dim edge (a face of low contrast against the slab, or one
+    whose edge is broken by a crossing duct) may not be among them, while its
+    other edge is. Knowing where to look, its partner is found directly: the
+    normal gradient is sampled on lines parallel to ``edge`` at offsets
+    ``offset_range_px`` (along ``edge.n``, either sign), every offset that is
+    a local gradient maximum of the partner's polarity in enough of those
+    samples becomes a seed, and the seed is refined like any edge
+    (:func:`refine_edge`: subpixel maxima within ``params.search_px``, a TLS
+    line, its extent the longest run with gaps under ``params.merge_gap_px``).
+
+    Parameters
+    ----------
+    edge : EdgeLine
+        The edge found (rectified left px).
+    gx, gy : ndarray, shape (H, W), float32
+        Gradients of the rectified left image (the edge stage's smoothing).
+    offset_range_px : (float, float)
+        Signed offsets along ``edge.n`` searched, px (lo < hi); offsets within
+        ``params.width_px_range[0]`` of the edge are never searched.
+    params : RobustParams
+
+    Returns
+    -------
+    list of EdgeLine
+        Refined partner edges, at least ``0.5 * params.min_edge_px`` long,
+        straighter than ``params.max_edge_residual_px`` and of contrast
+        ``params.min_contrast`` or more; nearest the edge first. At most
+        ``params.max_partners_per_side`` on each side.
+    """
+    lo, hi = offset_range_px
+    step_r = 1.0
+    r = np.arange(np.floor(lo), np.ceil(hi) + 1e-9, step_r)
+    r = r[np.abs(r) >= params.width_px_range[0]]
+    s = np.arange(edge.s0, edge.s1 + 1e-9, params.seed_step_px)
+    if len(r) < 3 or len(s) < 10:
+        return []
+    P = edge.p + s[:, None, None] * edge.d + r[None, :, None] * edge.n
+    # The partner's own normal is -edge.n (the face lies between the two,
+    # brighter or darker than both sides).
+    h = -(sample_image(gx, P) * edge.n[0] + sample_image(gy, P) * edge.n[1])
+    h = np.where(np.isfinite(h), h, -np.inf)
+    # A sample supports an offset where it is the row's local maximum within
+    # +-1 px and an edge (``min_contrast``); offsets within 1 px of each
+    # other pool their support (a partner 0.2 deg off parallel drifts by 1 px
+    # over 300 px of edge).
+    hp = np.pad(h, ((0, 0), (1, 1)), constant_values=-np.inf)
+    peak = (h >= hp[:, :-2]) & (h >= hp[:, 2:]) & (h > params.min_contrast)
+    cnt = peak.sum(0).astype(float)
+    support = cnt + np.concatenate([[0.0], cnt[:-1]]) + np.concatenate([cnt[1:], [0.0]])
+    need = 0.5 * params.min_edge_px / params.seed_step_px
+    sp = np.pad(support, 1, constant_values=-1.0)
+    local = (support >= need) & (support >= sp[:-2]) & (support > sp[2:])
+    out: list[EdgeLine] = []
+    for side in (1.0, -1.0):
+        ks = [int(k) for k in np.flatnonzero(local & (np.sign(r) == side))]
+        ks.sort(key=lambda k: abs(r[k]))
+        n_side = 0
+        for k in ks:
+            if n_side >= params.max_partners_per_side:
+                break
+            rows = peak[:, max(0, k - 1):k + 2].any(axis=1)
+            contrast = float(_median(np.max(h[rows, max(0, k - 1):k + 2], axis=1)))
+            seed = EdgeLine(edge.p + r[k] * edge.n, edge.d.copy(), -edge.n, edge.s0, edge.s1,
+                            float(rows.sum() * params.seed_step_px), contrast)
+            e = refine_edge(seed, gx, gy, params)
+            if (e is None or e.length < 0.5 * params.min_edge_px or e.residual_px > params.max_edge_residual_px
+                    or e.contrast < params.min_contrast):
+                continue
+            n_side += 1
+            out.append(e)
+    out.sort(key=lambda e: abs(edge.offset(e.p[None])[0]))
+    return out
+
+
+def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, centre: np.ndarray,
+                       max_dist_px: float, known: list[Pair] | tuple = (),
+                       params: RobustParams = RobustParams()) -> list[Pair]:
+    """Member-like pairs of an edge near ``centre`` and a partner searched for it.
+
+    The locator's fallback when no pair of the Hough edges is verified: each
+    edge that comes within ``max_dist_px + width_px_range[1] / 2`` of
+    ``centre`` gets its partners (:func:`find_partner_edges`) at the offsets
+    that put the pair's centre line within ``max_dist_px`` of ``centre``.
+    Each edge and partner must form a pair by :func:`find_pairs`, with the
+    edges parallel to them, so that its "nothing between" test sees every
+    long edge. A pair that repeats one of ``known`` or an earlier one (centre
+    line within 1 px at both ends, width within 1 px, the same overlap within
+    a fifth of its length) is dropped.
+
+    Parameters
+    ----------
+    edges : list of EdgeLine
+        The edges of :func:`find_edges` (rectified left px).
+    gx, gy : ndarray, shape (H, W), float32
+        Their image's gradients.
+    centre : ndarray, shape (2,)
+        Image centre, px.
+    max_dist_px : float
+        Largest distance of a pair's centre segment from ``centre``, px.
+    known : list of Pair
+        Pairs already considered (of the Hough edges).
+    params : RobustParams
+
+    Returns
+    -------
+    list of Pair
+        Nearest ``centre`` first, each within ``max_dist_px``.
+    """
+    wmax = params.width_px_range[1]
+    cos_tol = np.cos(np.deg2rad(params.pair_angle_deg))
+    out: list[Pair] = []
+
+    def _repeats(p: Pair) -> bool:
+        seg = p.centre_segment()
+        for q in list(known) + out:
+            qn = np.array([-q.centre_d[1], q.centre_d[0]])
+            if (abs(p.width_px - q.width_px) < 1.0 and np.abs((seg - q.centre_p) @ qn).max() < 1.0
+                    and np.abs(np.sort((seg - q.centre_p) @ q.centre_d) - q.overlap).max() < 0.2 * np.ptp(q.overlap)):
+                return True
+        return False
+
+    for e in edges:
+        t = float(np.clip(e.along(centre[None])[0], e.s0, e.s1))
+        if np.linalg.norm(e.p + t * e.d - centre) > max_dist_px + 0.5 * wmax:
+            continue
+        c0 = float(e.offset(centre[None])[0])
+        lo, hi = max(-wmax, 2.0 * (c0 - max_dist_px)), min(wmax, 2.0 * (c0 + max_dist_px))
+        if hi <= lo:
+            continue
+        partners = find_partner_edges(e, gx, gy, (lo, hi), params)
+        if not partners:
+            continue
+        par = [u for u in edges if u is not e and abs(u.d @ e.d) >= cos_tol]
+        for pe in partners:
+            # Only an edge inside the pair's band can fail the "nothing
+            # between" test (its centre line and width depend on the two
+            # edges alone), so only those go with the pair to find_pairs.
+            for p0 in find_pairs([e, pe], params):
+                cn = np.array([-p0.centre_d[1], p0.centre_d[0]])
+                between = [u for u in par if abs((u.p - p0.centre_p) @ cn) < 0.5 * p0.width_px - 1.5]
+                for p in find_pairs([e, pe] + between, params):
+                    if ({id(p.a), id(p.b)} == {id(e), id(pe)} and p.distance_to(centre) <= max_dist_px
+                            and not _repeats(p)):
+                        out.append(p)
+    out.sort(key=lambda p: p.distance_to(centre))
+    return out
+
+
+def _mask_heads(Lf: np.ndarray, head_radius_px: float, params: RobustParams) -> np.ndarray:
+    """The face's inside without its screw heads and their halo (NaN there).
+
+    A head (a zinc or phosphate disc 9.5 mm nearer than the face: 0.56 px
+    more disparity at 1 m) is told from the face by its grey level against
+    the face just before and after it along the band: the running median,
+    along the band, of each offset across it, over ``4 (head_radius_px + 1)
+    + 1`` px (twice a head with its blur, so the heads do not move it). The
+    face's shading changes along the
+    member (by a factor of 2-3 over the view under the LED of case A), so a
+    test against the whole band's median (the earlier rule) missed the heads
+    in the face's dimmer part; and its central strip was empty on faces
+    under 10 px wide (beyond about 1.2 m). A sample more than
+    ``params.head_mad`` robust standard deviations from that reference is a
+    head (or a glint), and every sample within
+    ``head_radius_px + params.outlier_halo_px`` of it, along and across, is
+    left out (the rest of the disc and the blur of both images).
+
+    Parameters
+    ----------
+    Lf : ndarray, shape (S, R)
+        Grey levels of the band's inside, one row per px along it, one column
+        per offset across it (0.5 px apart); NaN where not sampled.
+    head_radius_px : float
+        A head's radius in the image, px.
+    params : RobustParams
+
+    Returns
+    -------
+    ndarray, shape (S, R)
+        ``Lf`` with the heads and their halo NaN.
+    """
+    import cv2
+    from scipy.ndimage import median_filter
+
+    fin = np.isfinite(Lf)
+    if fin.sum() <= 20 or len(Lf) < 3:
+        return Lf
+    fill = np.array([_median(c[np.isfinite(c)]) if np.isfinite(c).any() else 0.0 for c in Lf.T])
+    win = 4 * int(np.ceil(head_radius_px + 1.0)) + 1
+    dev = Lf - median_filter(np.where(fin, Lf, fill[None, :]), size=(win, 1), mode="nearest")
+    vals = dev[np.isfinite(dev)]
+    if len(vals) <= 20:
+        return Lf
+    med = _median(vals)
+    mad = 1.4826 * _median(np.abs(vals - med)) + 1.0
+    with np.errstate(invalid="ignore"):
+        out = np.abs(dev - med) > params.head_mad * mad
+    if not out.any():
+        return Lf
+    k = int(np.ceil(head_radius_px + params.outlier_halo_px))
+    o = cv2.dilate(out.astype(np.uint8), np.ones((2 * k + 1, 4 * k + 1), np.uint8))
+    return np.where(o.astype(bool), np.nan, Lf)

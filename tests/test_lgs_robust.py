@@ -1,0 +1,147 @@
+"""The robust locator's fallbacks: a member edge the Hough seeds miss, found as
+the partner of its other edge; screw heads masked under a lamp's falloff."""
+
+import numpy as np
+import pytest
+
+from lgs_synth import camera_below, member, render_pair
+from screwsight.lgs import locate_member, member_errors
+from screwsight.lgs.robust import (RobustParams, _gradients, _mask_heads, find_edges, find_pairs,
+                                   find_partner_edges, find_partner_pairs)
+from screwsight.sim.camera import bumblebee2_rig
+
+Z_FACE = 2.0
+
+
+def _strip_image(dim_contrast=16.0, width_px=14.0, angle_deg=30.0, gap=(-40.0, 60.0), seed=0):
+    """A bright face between a dark side (strong edge) and a side only
+    ``dim_contrast`` darker than the face (dim edge), crossed by a dark duct
+    over ``gap`` (along the strip, px from the centre); box-filtered 2x2
+    supersampling puts the edges at exact subpixel places; sensor noise 2."""
+    import cv2
+
+    H, W, ss = 480, 640, 2
+    vv, uu = np.mgrid[0:H * ss, 0:W * ss]
+    u = (uu + 0.5) / ss - 0.5
+    v = (vv + 0.5) / ss - 0.5
+    c = np.array([(W - 1) / 2.0 + 3.3, (H - 1) / 2.0 - 2.1])
+    t = np.deg2rad(angle_deg)
+    d = np.array([np.cos(t), np.sin(t)])
+    n = np.array([-d[1], d[0]])
+    off = (u - c[0]) * n[0] + (v - c[1]) * n[1]
+    al = (u - c[0]) * d[0] + (v - c[1]) * d[1]
+    img = np.where(off < -width_px / 2, 60.0, np.where(off <= width_px / 2, 130.0, 130.0 - dim_contrast))
+    img = np.where((al > gap[0]) & (al < gap[1]), 30.0, img)
+    img = img.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    img = cv2.GaussianBlur(img, (0, 0), 0.8) + np.random.default_rng(seed).normal(0, 2.0, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), c, d, n
+
+
+def test_partner_search_finds_a_dim_edge_broken_by_a_duct():
+    img, c, d, n = _strip_image()
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    strong_line = c - 7.0 * n
+    dim_line = c + 7.0 * n
+
+    def on(e, q):
+        return abs(e.offset(q[None])[0]) < 1.0 and abs(e.d @ d) > np.cos(np.deg2rad(1.0))
+
+    strong = [e for e in edges if on(e, strong_line)]
+    assert strong, "the strong edge must be a Hough edge"
+    # The test is about the fallback: the dim edge (16 grey levels: a Canny
+    # gradient of about 35, under its 60) is not among the Hough edges.
+    assert not any(on(e, dim_line) for e in edges)
+    partners = find_partner_edges(strong[0], grads[1], grads[2], (-40.0, 40.0), p)
+    found = [e for e in partners if on(e, dim_line)]
+    assert len(found) == 1
+    e = found[0]
+    # Subpixel: 2 grey levels of noise on a 16-level step, a TLS line over
+    # 150+ samples: well under 0.3 px; polarity: the face is brighter.
+    ends = e.endpoints()
+    assert np.abs((ends - dim_line) @ n).max() < 0.3
+    assert e.n @ n < -0.99
+    # Partial support: the piece on the longer side of the duct (from its
+    # edge 40 px before the centre to the image border), not across the
+    # 100 px gap.
+    along = (ends - c) @ d
+    assert along.max() < -35.0 and along.min() < -300.0
+    # And the pair it makes with the strong edge is the face: 14 px wide,
+    # centred on the strip.
+    pairs = find_partner_pairs(edges, grads[1], grads[2], np.array([319.5, 239.5]), 96.0, find_pairs(edges, p), p)
+    face = [q for q in pairs if abs(q.width_px - 14.0) < 0.5 and abs((q.centre_p - c) @ n) < 0.3]
+    assert face
+
+
+def test_partner_search_finds_nothing_beside_a_lone_edge():
+    # A single step edge (no face): no partner of the opposite polarity.
+    img, c, d, n = _strip_image(dim_contrast=0.0, width_px=400.0, gap=(1e3, 1e3))
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    assert edges
+    for e in edges:
+        assert find_partner_edges(e, grads[1], grads[2], (-96.0, 96.0), p) == []
+
+
+def test_heads_are_masked_against_the_face_beside_them():
+    """A band of a face whose brightness falls by 3x along it (a lamp), with
+    faint heads (+25 grey levels at the bright end, +8 at the dim end) on the
+    centre line: every head sample and its halo is left out, most of the face
+    between the heads is kept."""
+    rng = np.random.default_rng(0)
+    S, r = 400, np.arange(-4.0, 4.01, 0.5)
+    s = np.arange(S, dtype=float)
+    shade = 1.0 - 0.67 * s / S
+    L = (90.0 * shade)[:, None] + rng.normal(0, 2.0, (S, len(r)))
+    heads = np.arange(20.0, S, 45.0)
+    R_HEAD = 2.0
+    dist = np.min(np.hypot(s[:, None, None] - heads[None, None, :], r[None, :, None]), axis=2)
+    L = L + np.where(dist <= R_HEAD, 25.0 * shade[:, None], 0.0)
+    out = _mask_heads(L, R_HEAD, RobustParams())
+    assert np.all(np.isnan(out[dist <= R_HEAD + 1.0]))
+    far = dist > R_HEAD + RobustParams().outlier_halo_px + 2.0
+    assert np.isfinite(out[far]).mean() > 0.8
+
+
+@pytest.mark.slow
+def test_faint_heads_under_a_lamps_falloff_do_not_pull_the_height():
+    """Heads 9.5 mm below a textured face whose brightness falls from 1 to 0.3
+    along the member, the heads' rim 1.5x and recess 0.6x the local face (a
+    test against the whole band's median misses them in the dim part: -3.9 mm
+    measured). Tolerance 1.5 mm, as for the bright heads: the face texture's
+    disparity noise (about 0.05 px, 1 mm) plus margin."""
+    rig = bumblebee2_rig()
+    m = member([-1.0, -0.3, Z_FACE], [1.0, 0.5, Z_FACE])
+    d = (m.end - m.start) / np.linalg.norm(m.end - m.start)
+    aim = m.start + np.linalg.norm(m.end - m.start) / 2 * d + np.array([0.003, 0.002, 0.0])
+    T = camera_below(aim, 1.0, tilt_deg=6.0, yaw_deg=np.degrees(np.arctan2(d[1], d[0])) + 50.0, roll_axis=1.9)
+    n = int(np.linalg.norm(m.end - m.start) / 0.11)
+    screws = [m.start + (k + 0.5) / n * (m.end - m.start) - np.array([0.0, 0.0, 0.0095]) for k in range(n)]
+    L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=Z_FACE, screws=screws, seed=3, face_level=150,
+                       face_texture=40.0, face_shading=(0.3, 1.0), screw_levels=(225.0, 90.0))
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.status == "ok", res.reason
+    assert res.extras["depth_from"] == "face"
+    e = member_errors(res.member, m, T, horizontal=True)
+    assert abs(e["height_m"]) < 0.0015, e
+    assert e["lateral_m"] < 0.003
+
+
+@pytest.mark.slow
+def test_a_strip_flush_with_the_slab_is_not_a_member():
+    """A bright 25 mm strip painted on the slab (no relief): its width, its
+    stereo and its line are a member's, but beside it the slab is at its own
+    depth. Not found; the same strip 0.12 m below the slab (a joist) is."""
+    rig = bumblebee2_rig()
+    T = camera_below([0.004, -0.003, Z_FACE], 1.0, tilt_deg=5.0, yaw_deg=40.0, roll_axis=0.5)
+    slab = Z_FACE + 0.12
+    for z, expect in ((slab - 1e-4, "not_found"), (Z_FACE, "ok")):
+        m = member([-1.0, -0.6, z], [1.0, 0.7, z])
+        L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=Z_FACE, seed=5, face_level=170,
+                           face_texture=40.0)
+        res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+        assert res.status == expect, (z, res.reason)
+        if expect == "not_found":
+            assert "farther" in res.reason

@@ -651,15 +651,12 @@ def _figures(out: Path, rec, res: ClosedLoopResult, scene, screws_result) -> dic
     if screws_result is not None and screws_result.screws:
         M = np.array([s_.position for s_ in screws_result.screws])
         ax.scatter(M[:, 0], M[:, 1], marker="x", c="r", s=25, zorder=5, label="mapped screws")
-    # Equal scale; the limits follow the data so both panels share the x axis.
-    # Only x is fixed: with an equal aspect and adjustable data limits, matplotlib
-    # sets y itself (fixing both makes it ignore one, with a warning).
+    # Equal scale with the x range fixed (both panels share it): the y range
+    # is set from the axes' shape after layout (matplotlib's own equal aspect
+    # with fixed limits warns and ignores one of them).
     cx, cy = 0.5 * (P[:, 0].min() + P[:, 0].max()), float(np.mean(P[:, 1]))
     half = 0.5 * (P[:, 0].max() - P[:, 0].min()) + 0.3
     ax.set_xlim(cx - half, cx + half)
-    ax.set_ylim(cy - 0.45, cy + 0.45)  # a starting range, centred on the track
-    ax.set_autoscaley_on(True)  # ...that the equal aspect may widen
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("base x [m]")
     ax.set_ylabel("base y [m]")
     ax.legend(loc="upper right", fontsize=7, ncol=2)
@@ -677,7 +674,9 @@ def _figures(out: Path, rec, res: ClosedLoopResult, scene, screws_result) -> dic
         ax2.set_xlabel("base x [m]")
         ax2.set_ylabel("camera off centre line [mm]")
     fig.tight_layout()
-    fig.canvas.draw()  # the equal aspect settles the top panel's x limits; share them below
+    box = ax.get_window_extent()
+    half_y = half * box.height / box.width
+    ax.set_ylim(cy - half_y, cy + half_y)
     ax2.set_xlim(ax.get_xlim())
     fig.savefig(out / "top_view.png", dpi=110)
     plt.close(fig)

@@ -6,8 +6,9 @@ import pytest
 
 from lgs_synth import camera_below, member, render_pair
 from screwsight.lgs import locate_member, member_errors
-from screwsight.lgs.robust import (RobustParams, _gradients, _mask_heads, find_edges, find_pairs,
-                                   find_partner_edges, find_partner_pairs)
+from screwsight.lgs.robust import (RobustParams, _gradients, _mask_heads, _running_median, find_edges, find_pairs,
+                                   _partner_seeds, find_partner_edges, find_partner_pairs, refine_edge,
+                                   refine_edges)
 from screwsight.sim.camera import bumblebee2_rig
 
 Z_FACE = 2.0
@@ -83,6 +84,60 @@ def test_partner_search_finds_nothing_beside_a_lone_edge():
     assert edges
     for e in edges:
         assert find_partner_edges(e, grads[1], grads[2], (-96.0, 96.0), p) == []
+
+
+def test_batched_partner_search_is_the_one_by_one_search():
+    """The partner search's batched parts give what one edge or pair at a
+    time gives: refine_edges the lines of refine_edge (to rounding: a padded
+    row sums in another order, 1e-9 px is a million times under the
+    noise), find_pairs without the "between" test the pair of each two
+    edges, and find_partner_edges the nearest partners per side that a loop
+    over the seeds one by one accepts."""
+    img, c, d, n = _strip_image()
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    assert len(edges) >= 3
+    one = [refine_edge(e, grads[1], grads[2], p) for e in edges]
+    many = refine_edges(edges, grads[1], grads[2], p)
+    assert [x is None for x in one] == [x is None for x in many]
+    for x, y in zip(one, many):
+        if x is not None:
+            assert np.abs(x.endpoints() - y.endpoints()).max() < 1e-9
+            assert abs(x.residual_px - y.residual_px) < 1e-9 and x.support_px == y.support_px
+    strong = max(edges, key=lambda e: e.contrast)
+    partners = find_partner_edges(strong, grads[1], grads[2], (-40.0, 40.0), p)
+    assert partners
+    loop, taken = [], {1.0: 0, -1.0: 0}
+    for side, seed in _partner_seeds(strong, grads[1], grads[2], (-40.0, 40.0), p):
+        e = refine_edge(seed(), grads[1], grads[2], p) if taken[side] < p.max_partners_per_side else None
+        if (e is not None and e.length >= 0.5 * p.min_edge_px and e.residual_px <= p.max_edge_residual_px
+                and e.contrast >= p.min_contrast):
+            taken[side] += 1
+            loop.append(e)
+    loop.sort(key=lambda e: abs(strong.offset(e.p[None])[0]))
+    assert len(loop) == len(partners)
+    for x, y in zip(loop, partners):
+        assert np.abs(x.endpoints() - y.endpoints()).max() < 1e-9
+    joint = find_pairs([strong] + partners, p, between_test=False)
+    for pe in partners:
+        single = find_pairs([strong, pe], p)
+        mine = [q for q in joint if q.a is strong and q.b is pe]
+        assert len(single) == len(mine)
+        for q1, q2 in zip(single, mine):
+            assert q1.width_px == q2.width_px and q1.overlap == q2.overlap
+            assert np.array_equal(q1.centre_p, q2.centre_p)
+
+
+def test_running_median_is_the_median_filter():
+    """The head mask's running median: scipy's median_filter along the band
+    (nearest-mode ends), exactly (an odd window's median is one sample)."""
+    from scipy.ndimage import median_filter
+
+    A = np.random.default_rng(3).normal(100.0, 30.0, (157, 19))
+    A[40:45, 3] = 250.0  # a head
+    for win in (5, 21, 25):
+        assert np.array_equal(_running_median(A, win), median_filter(A, size=(win, 1), mode="nearest"))
 
 
 def test_heads_are_masked_against_the_face_beside_them():

@@ -488,6 +488,8 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                               coarse_only=True)
             if side.coarse_zncc >= params.min_band_zncc:
                 relief.append(bm.coarse_disparity - side.coarse_disparity)
+                if relief[-1] >= params.min_relief_px:
+                    break  # one side farther is enough (the other is searched only when this one is not)
         if not relief or max(relief) < params.min_relief_px:
             rejected.append("nothing beside the band is farther than it"
                             + (f" ({max(relief):.0f} px)" if relief else " (neither side matches)"))

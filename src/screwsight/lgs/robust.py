@@ -29,7 +29,9 @@ Every threshold is a field of :class:`RobustParams` with its reason.
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +42,7 @@ __all__ = [
     "BandMatch",
     "find_edges",
     "refine_edge",
+    "refine_edges",
     "find_pairs",
     "find_partner_edges",
     "find_partner_pairs",
@@ -590,18 +593,64 @@ def refine_edge(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, params: RobustPa
     EdgeLine or None
         None when fewer than 10 samples survive.
     """
-    s, r, P, step = _profile_points(edge, params, s_range, step_px)
-    g = sample_image(gx, P) * edge.n[0] + sample_image(gy, P) * edge.n[1]
-    return _refine_from_profile(edge, params, s, r, g, step)
+    return refine_edges([edge], gx, gy, params, [s_range], step_px)[0]
 
 
-def _profile_points(edge: EdgeLine, params: RobustParams, s_range=None, step_px=None):
-    """Sample positions of :func:`refine_edge`: ``s`` (S,), ``r`` (R,), points (S, R, 2), step."""
-    s0, s1 = s_range if s_range is not None else (edge.s0, edge.s1)
+def refine_edges(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, params: RobustParams = RobustParams(),
+                 s_ranges: list | None = None, step_px: float | None = None) -> list[EdgeLine | None]:
+    """:func:`refine_edge` of many edges in one pass (one sampling, one batch of line fits).
+
+    Each sample and each row of the profile is computed as for the edge on
+    its own; the line fits of :func:`_fit_edge_lines` on padded rows may
+    differ from a one-edge fit in the last bit of a sum.
+
+    Parameters
+    ----------
+    edges : list of EdgeLine
+        Initial edges (rectified left px).
+    gx, gy : ndarray, shape (H, W), float32
+        Image gradients.
+    params : RobustParams
+    s_ranges : list of (float, float) or None, optional
+        Per edge, the part to sample (None: the whole edge ``s0..s1``).
+    step_px : float, optional
+        Sample spacing; default ``params.sample_step_px``.
+
+    Returns
+    -------
+    list of EdgeLine or None
+        One per edge; None where fewer than 10 samples survive.
+    """
+    G = len(edges)
+    if G == 0:
+        return []
     step = params.sample_step_px if step_px is None else step_px
-    s = np.arange(s0, s1 + 1e-9, step)
+    rngs = s_ranges if s_ranges is not None else [None] * G
+    spans = [rg if rg is not None else (e.s0, e.s1) for e, rg in zip(edges, rngs)]
+    prof_s = [np.arange(s0, s1 + 1e-9, step) for s0, s1 in spans]
     r = np.arange(-params.search_px, params.search_px + 1e-9, 0.5)
-    return s, r, _grid_points((edge.p + s[:, None] * edge.d)[:, None, :], r[None, :, None] * edge.n), step
+    cid = np.repeat(np.arange(G), [len(s_) for s_ in prof_s])
+    s_all = np.concatenate(prof_s)
+    EP, ED, EN = (np.array([getattr(e, k) for e in edges]) for k in ("p", "d", "n"))
+    P = _grid_points((EP[cid] + s_all[:, None] * ED[cid])[:, None, :], r[None, :, None] * EN[cid][:, None, :])
+    g = sample_image(gx, P) * EN[cid, :1] + sample_image(gy, P) * EN[cid, 1:]
+    fin = np.isfinite(g)
+    valid = fin.all(axis=1)
+    g = np.where(fin, g, -np.inf)
+    k = np.argmax(g, axis=1)
+    rows = np.flatnonzero(valid & (k > 0) & (k < len(r) - 1))
+    kr = k[rows]
+    gm, g0, gp = g[rows, kr - 1], g[rows, kr], g[rows, kr + 1]
+    den = gm - 2 * g0 + gp
+    delta = np.where(den < 0, 0.5 * (gm - gp) / np.where(den < 0, den, -1.0), 0.0)
+    # Keep samples that are real edge maxima (at least a third of the edge's contrast).
+    thr = np.array([max(1.0, e.contrast / 3.0) for e in edges])
+    strong = g0 > thr[cid[rows]]
+    rows, kr, delta, g0 = rows[strong], kr[strong], delta[strong], g0[strong]
+    off = r[kr] + delta * 0.5
+    srow = cid[rows]
+    pts = EP[srow] + s_all[rows, None] * ED[srow] + off[:, None] * EN[srow]
+    return _fit_edge_lines(edges, params, pts, g0, srow, step)
 
 
 def _grid_points(base: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -613,31 +662,6 @@ def _grid_points(base: np.ndarray, offset: np.ndarray) -> np.ndarray:
     out = np.empty(np.broadcast_shapes(base.shape, offset.shape), np.float32)
     np.add(base, offset, out=out)
     return out
-
-
-def _refine_from_profile(edge: EdgeLine, params: RobustParams, s: np.ndarray, r: np.ndarray, g: np.ndarray,
-                         step: float) -> EdgeLine | None:
-    """The rest of :func:`refine_edge`, from the normal gradient ``g`` (S, R) at the profile points."""
-    fin = np.isfinite(g)
-    valid = fin.all(axis=1)
-    g = np.where(fin, g, -np.inf)
-    k = np.argmax(g, axis=1)
-    inner = valid & (k > 0) & (k < len(r) - 1)
-    rows = np.flatnonzero(inner)
-    if len(rows) < 10:
-        return None
-    kr = k[rows]
-    gm, g0, gp = g[rows, kr - 1], g[rows, kr], g[rows, kr + 1]
-    den = gm - 2 * g0 + gp
-    delta = np.where(den < 0, 0.5 * (gm - gp) / np.where(den < 0, den, -1.0), 0.0)
-    # Keep samples that are real edge maxima (at least a third of the edge's contrast).
-    strong = g0 > max(1.0, edge.contrast / 3.0)
-    rows, delta, g0 = rows[strong], delta[strong], g0[strong]
-    if len(rows) < 10:
-        return None
-    off = r[k[rows]] + delta * 0.5
-    pts = edge.p + s[rows, None] * edge.d + off[:, None] * edge.n
-    return _fit_edge_lines([edge], params, pts, g0, np.zeros(len(pts), dtype=np.intp), step)[0]
 
 
 def _padded(gid: np.ndarray, G: int, *vals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -808,8 +832,15 @@ class Pair:
         return math.hypot(x0 + t * vx - cx, y0 + t * vy - cy)
 
 
-def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams()) -> list[Pair]:
-    """Pairs of parallel, opposite-polarity, overlapping edges a plausible width apart."""
+def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams(),
+               between_test: bool = True) -> list[Pair]:
+    """Pairs of parallel, opposite-polarity, overlapping edges a plausible width apart.
+
+    With ``between_test`` (default), a pair with more than one other long
+    edge of ``edges`` between its two is left out; without, every pair that
+    passes the other tests is returned (the pairs ``find_pairs([a, b])``
+    gives for each two edges, in one call).
+    """
     out: list[Pair] = []
     cos_tol = np.cos(np.deg2rad(params.pair_angle_deg))
     if not edges:
@@ -851,6 +882,10 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams()) -> 
     CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
     mid = 0.5 * (np.sum((EP[I] - C) * CN, axis=1) + np.sum((EP[J] - C) * CN, axis=1))
     CP = C + mid[:, None] * CN
+    ang = np.degrees(np.arccos(np.minimum(1.0, np.abs(dd))))
+    if not between_test:
+        return [Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
+                     float(ang[q])) for q in range(len(I))]
     # One face holds no other long edge between its two (a double joist at
     # most its seam): a "pair" of edges of two different members encloses
     # theirs. (pairs, edges) at once.
@@ -862,7 +897,6 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams()) -> 
     se = np.sort(np.einsum("kej,pj->pke", EE, CD) - np.sum(CP * CD, axis=1)[:, None, None], axis=2)
     ov = np.minimum(HI[:, None], se[:, :, 1]) - np.maximum(LO[:, None], se[:, :, 0])
     inside = np.sum(par & (np.abs(off.T) < 0.5 * W[:, None] - 1.5) & (ov > 0.3 * (HI - LO)[:, None]), axis=1)
-    ang = np.degrees(np.arccos(np.minimum(1.0, np.abs(dd))))
     for q in np.flatnonzero(inside <= 1):
         out.append(Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
                         float(ang[q])))
@@ -1218,6 +1252,13 @@ def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_ra
         ``params.min_contrast`` or more; nearest the edge first. At most
         ``params.max_partners_per_side`` on each side.
     """
+    return _refined_partners([(edge, _partner_seeds(edge, gx, gy, offset_range_px, params))], gx, gy, params)[0]
+
+
+def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_px: tuple[float, float],
+                   params: RobustParams) -> list[tuple[float, Callable[[], EdgeLine]]]:
+    """The seeds of :func:`find_partner_edges`, unrefined: (side, a function that makes the seed), each side
+    nearest ``edge`` first (most are never refined: the seed's contrast is measured only when it is)."""
     lo, hi = offset_range_px
     step_r = 1.0
     r = np.arange(np.floor(lo), np.ceil(hi) + 1e-9, step_r)
@@ -1225,7 +1266,7 @@ def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_ra
     s = np.arange(edge.s0, edge.s1 + 1e-9, params.seed_step_px)
     if len(r) < 3 or len(s) < 10:
         return []
-    P = edge.p + s[:, None, None] * edge.d + r[None, :, None] * edge.n
+    P = _grid_points((edge.p + s[:, None] * edge.d)[:, None, :], r[None, :, None] * edge.n)
     # The partner's own normal is -edge.n (the face lies between the two,
     # brighter or darker than both sides).
     h = -(sample_image(gx, P) * edge.n[0] + sample_image(gy, P) * edge.n[1])
@@ -1241,25 +1282,56 @@ def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_ra
     need = 0.5 * params.min_edge_px / params.seed_step_px
     sp = np.pad(support, 1, constant_values=-1.0)
     local = (support >= need) & (support >= sp[:-2]) & (support > sp[2:])
-    out: list[EdgeLine] = []
+
+    def seed(k: int) -> EdgeLine:
+        rows = peak[:, max(0, k - 1):k + 2].any(axis=1)
+        contrast = float(_median(np.max(h[rows, max(0, k - 1):k + 2], axis=1)))
+        return EdgeLine(edge.p + r[k] * edge.n, edge.d.copy(), -edge.n, edge.s0, edge.s1,
+                        float(rows.sum() * params.seed_step_px), contrast)
+
+    out = []
     for side in (1.0, -1.0):
         ks = [int(k) for k in np.flatnonzero(local & (np.sign(r) == side))]
         ks.sort(key=lambda k: abs(r[k]))
-        n_side = 0
-        for k in ks:
-            if n_side >= params.max_partners_per_side:
-                break
-            rows = peak[:, max(0, k - 1):k + 2].any(axis=1)
-            contrast = float(_median(np.max(h[rows, max(0, k - 1):k + 2], axis=1)))
-            seed = EdgeLine(edge.p + r[k] * edge.n, edge.d.copy(), -edge.n, edge.s0, edge.s1,
-                            float(rows.sum() * params.seed_step_px), contrast)
-            e = refine_edge(seed, gx, gy, params)
-            if (e is None or e.length < 0.5 * params.min_edge_px or e.residual_px > params.max_edge_residual_px
-                    or e.contrast < params.min_contrast):
-                continue
-            n_side += 1
-            out.append(e)
-    out.sort(key=lambda e: abs(edge.offset(e.p[None])[0]))
+        out.extend((side, functools.partial(seed, k)) for k in ks)
+    return out
+
+
+def _refined_partners(searched: list[tuple[EdgeLine, list[tuple[float, Callable[[], EdgeLine]]]]], gx: np.ndarray,
+                      gy: np.ndarray, params: RobustParams) -> list[list[EdgeLine]]:
+    """The partners of :func:`find_partner_edges` of several edges, from their seeds.
+
+    On each side of each edge the seeds are refined nearest first until
+    ``params.max_partners_per_side`` pass (what a loop over the seeds one by
+    one does), but in rounds: round ``k`` refines, in one batch
+    (:func:`refine_edges`), ``2**k`` times as many further seeds of every
+    side as it still lacks partners (a side whose seeds keep failing costs
+    a few rounds, not one per seed; the seeds refined beyond those a
+    one-by-one loop would reach are not used).
+    """
+    groups = [[[sd for sd_side, sd in seeds if sd_side == side] for side in (1.0, -1.0)] for _, seeds in searched]
+    chosen = [[[], []] for _ in searched]
+    nxt = [[0, 0] for _ in searched]
+    rnd = 0
+    while True:
+        asked = []
+        for i, sides in enumerate(groups):
+            for j, sds in enumerate(sides):
+                lack = params.max_partners_per_side - len(chosen[i][j])
+                k = min(len(sds), nxt[i][j] + (lack << rnd if lack > 0 else 0))
+                asked.extend((i, j, sd) for sd in sds[nxt[i][j]:k])
+                nxt[i][j] = k
+        if not asked:
+            break
+        rnd += 1
+        for (i, j, _), e in zip(asked, refine_edges([sd() for *_, sd in asked], gx, gy, params)):
+            if (len(chosen[i][j]) < params.max_partners_per_side and e is not None
+                    and e.length >= 0.5 * params.min_edge_px
+                    and e.residual_px <= params.max_edge_residual_px and e.contrast >= params.min_contrast):
+                chosen[i][j].append(e)
+    out = []
+    for (edge, _), (pos, neg) in zip(searched, chosen):
+        out.append(sorted(pos + neg, key=lambda e: abs(edge.offset(e.p[None])[0])))
     return out
 
 
@@ -1310,6 +1382,9 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
                 return True
         return False
 
+    # Every near edge's partner seeds first, then refined in a few batches
+    # (one refinement per seed was most of this search's time).
+    searched = []
     for e in edges:
         t = float(np.clip(e.along(centre[None])[0], e.s0, e.s1))
         if np.linalg.norm(e.p + t * e.d - centre) > max_dist_px + 0.5 * wmax:
@@ -1318,21 +1393,26 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
         lo, hi = max(-wmax, 2.0 * (c0 - max_dist_px)), min(wmax, 2.0 * (c0 + max_dist_px))
         if hi <= lo:
             continue
-        partners = find_partner_edges(e, gx, gy, (lo, hi), params)
+        searched.append((e, _partner_seeds(e, gx, gy, (lo, hi), params)))
+    for (e, _), partners in zip(searched, _refined_partners(searched, gx, gy, params)):
         if not partners:
             continue
         par = [u for u in edges if u is not e and abs(u.d @ e.d) >= cos_tol]
-        for pe in partners:
-            # Only an edge inside the pair's band can fail the "nothing
-            # between" test (its centre line and width depend on the two
-            # edges alone), so only those go with the pair to find_pairs.
-            for p0 in find_pairs([e, pe], params):
-                cn = np.array([-p0.centre_d[1], p0.centre_d[0]])
-                between = [u for u in par if abs((u.p - p0.centre_p) @ cn) < 0.5 * p0.width_px - 1.5]
-                for p in find_pairs([e, pe] + between, params):
-                    if ({id(p.a), id(p.b)} == {id(e), id(pe)} and p.distance_to(centre) <= max_dist_px
-                            and not _repeats(p)):
-                        out.append(p)
+        # Only an edge inside a pair's band can fail the "nothing between"
+        # test (its centre line and width depend on the two edges alone), so
+        # the pairs of ``e`` and each partner first without it (one call for
+        # all partners), then with the edges inside their band.
+        for p0 in find_pairs([e] + partners, params, between_test=False):
+            if p0.a is not e:
+                continue  # two partners
+            pe = p0.b
+            cn = np.array([-p0.centre_d[1], p0.centre_d[0]])
+            between = [u for u in par if abs((u.p - p0.centre_p) @ cn) < 0.5 * p0.width_px - 1.5]
+            # With nothing between, the test passes and the pair is p0.
+            for p in (find_pairs([e, pe] + between, params) if between else [p0]):
+                if ({id(p.a), id(p.b)} == {id(e), id(pe)} and p.distance_to(centre) <= max_dist_px
+                        and not _repeats(p)):
+                    out.append(p)
     out.sort(key=lambda p: p.distance_to(centre))
     return out
 
@@ -1370,14 +1450,13 @@ def _mask_heads(Lf: np.ndarray, head_radius_px: float, params: RobustParams) -> 
         ``Lf`` with the heads and their halo NaN.
     """
     import cv2
-    from scipy.ndimage import median_filter
 
     fin = np.isfinite(Lf)
     if fin.sum() <= 20 or len(Lf) < 3:
         return Lf
     fill = np.array([_median(c[np.isfinite(c)]) if np.isfinite(c).any() else 0.0 for c in Lf.T])
     win = 4 * int(np.ceil(head_radius_px + 1.0)) + 1
-    dev = Lf - median_filter(np.where(fin, Lf, fill[None, :]), size=(win, 1), mode="nearest")
+    dev = Lf - _running_median(np.where(fin, Lf, fill[None, :]), win)
     vals = dev[np.isfinite(dev)]
     if len(vals) <= 20:
         return Lf
@@ -1390,3 +1469,15 @@ def _mask_heads(Lf: np.ndarray, head_radius_px: float, params: RobustParams) -> 
     k = int(np.ceil(head_radius_px + params.outlier_halo_px))
     o = cv2.dilate(out.astype(np.uint8), np.ones((2 * k + 1, 4 * k + 1), np.uint8))
     return np.where(o.astype(bool), np.nan, Lf)
+
+
+def _running_median(A: np.ndarray, win: int) -> np.ndarray:
+    """Median of each column of ``A`` (S, R) over ``win`` (odd) rows centred on each row, the ends repeated.
+
+    The values of ``scipy.ndimage.median_filter(A, size=(win, 1), mode="nearest")``
+    (an odd window's median is one of its elements), 3-4x faster on the
+    face bands (a partition of each window instead of the rank filter).
+    """
+    h = win // 2
+    V = np.lib.stride_tricks.sliding_window_view(np.pad(A, ((h, h), (0, 0)), mode="edge").T.copy(), win, axis=1)
+    return np.partition(V, h, axis=-1)[..., h].T

@@ -162,6 +162,60 @@ def test_factorised_bank_scores_equal_direct_ncc():
     assert np.allclose(np.diag(own), 1.0, atol=2e-3)  # rounded to 8 bits
 
 
+def test_best_template_score_is_the_max_of_every_templates_score():
+    det = ScrewDetector()
+    rng = np.random.default_rng(5)
+    patches = rng.integers(0, 256, (6, 23, 3, len(det._cross.pix))).astype(np.float32)
+    patches[2, 4, 1] = 17.0  # constant: no shape, score 0
+    got = det._cross.zncc_best(patches)
+    want = det._cross.zncc(patches).max(axis=-1)
+    assert got.shape == (6, 23, 3)
+    # the same products summed in another order: float32 rounding of [-1, 1] values
+    assert np.abs(got - want).max() < 1e-6
+    assert got[2, 4, 1] == 0.0
+
+
+def test_patches_are_the_template_pixels_around_each_point():
+    from screwsight.screws.detect import _patches, _window_index
+
+    rng = np.random.default_rng(6)
+    S = rng.integers(0, 256, (40, 60)).astype(np.float32)
+    pix = np.array([[0, 0], [0, 4], [2, 2], [4, 1]])  # (row, col) in a 5x5 template
+    reach, size = 2, 5 + 2 * 2
+    rows, cols = np.array([4, 20, 35]), np.array([4, 30, 55])  # windows touching the image's edges
+    got = _patches(S, rows, cols, size, _window_index(size, pix, reach))
+    assert got.shape == (3, 25, 4)
+    for k in range(3):
+        for a in range(5):
+            for b in range(5):
+                # offset (a, b): template corner at window pixel (a, b), the window centred on the point
+                top, left = rows[k] - size // 2 + a, cols[k] - size // 2 + b
+                assert np.array_equal(got[k, 5 * a + b], S[top + pix[:, 0], left + pix[:, 1]])
+
+
+def test_subpixel_peak_of_a_quadratic_is_exact():
+    from screwsight.screws.detect import _peak_offsets
+
+    r0, c0 = np.array([2.3, 1.0, 3.45]), np.array([1.8, 2.5, 2.0])
+    rr, cc = np.mgrid[0:5, 0:5]
+    z = np.stack([1.0 - 0.1 * (rr - r) ** 2 - 0.2 * (cc - c) ** 2 for r, c in zip(r0, c0)])
+    a, b = np.rint(r0).astype(int), np.clip(np.rint(c0).astype(int), 1, 3)
+    dy, dx = _peak_offsets(z, a, b)
+    # a parabola through three samples of a quadratic is the quadratic; offsets clamp to +-0.5
+    assert dy == pytest.approx(np.clip(r0 - a, -0.5, 0.5), abs=1e-12)
+    assert dx == pytest.approx(np.clip(c0 - b, -0.5, 0.5), abs=1e-12)
+
+
+def test_member_estimate_changed_in_place_is_seen():
+    det = ScrewDetector()
+    m = MemberEstimate(np.array([0.0, 0.0, 1.5]), np.array([2.0, 0.0, 0.0]), 0.025)
+    first = det._member(m)
+    assert det._member(m) is first  # reused while unchanged
+    assert first.direction == pytest.approx([1.0, 0.0, 0.0])  # normalised
+    m.point[1] = 0.01
+    assert det._member(m).point[1] == pytest.approx(0.01)
+
+
 def test_seed_response_is_opencvs_ccoeff_normed(rig, frame):
     import cv2
 

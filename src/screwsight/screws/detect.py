@@ -279,12 +279,32 @@ def _parabola_vertex(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return _clamp(off, -0.5, 0.5)
 
 
+# Row and column offsets of the three samples (before, at, after the peak) of a
+# separable parabola, (3, 2): along the rows in column 0, along the columns in column 1.
+_PARABOLA_ROWS = np.array([[-1, 0], [0, 0], [1, 0]])
+_PARABOLA_COLS = np.array([[0, -1], [0, 0], [0, 1]])
+
+
+def _peak_offsets(z: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Subpixel (drow, dcol) (K,) of the separable parabolas through z (K, H, W) around (a, b) (K,), 1 <= a, b <= H, W - 2.
+
+    One gather of the five samples of every map (the two parabolas share the centre).
+    """
+    k = np.arange(len(z))[:, None, None]
+    s = z[k, a[:, None, None] + _PARABOLA_ROWS, b[:, None, None] + _PARABOLA_COLS]  # (K, 3, 2)
+    d = _parabola_vertex(s[:, 0], s[:, 1], s[:, 2])
+    return d[:, 0], d[:, 1]
+
+
 @dataclass(frozen=True)
 class _TemplateSet:
     """Zero-mean, unit-norm templates (T, N) on a common mask, factorised through their span.
 
     ``basis`` (N, r + 1): an orthonormal basis of the templates' span (r of
-    them) and a column of ones; ``coef`` (r, T): the templates in it. The bank
+    them) and a column of ones; ``coef`` (r + 1, T): the templates in it, and
+    a zero row for the ones column (the product then reads the projections
+    as they are, contiguous); ``coef_t`` its transpose, C-contiguous (for
+    :meth:`zncc_best`); ``pix`` (N, 2) the mask's pixels (row, col). The bank
     is 48 templates of 3 sizes x 4 rotations x 4 looks, but a look is a
     linear mix of the same three region images (ground, head, recess), so
     after the means are removed it lies in 15 dimensions: each patch is
@@ -295,6 +315,7 @@ class _TemplateSet:
 
     basis: np.ndarray
     coef: np.ndarray
+    coef_t: np.ndarray
     pix: np.ndarray
 
     @classmethod
@@ -303,8 +324,10 @@ class _TemplateSet:
         _, sv, vt = np.linalg.svd(t, full_matrices=False)
         r = int(np.sum(sv > 1e-6 * sv[0]))
         basis = vt[:r].T
-        return cls(np.column_stack([basis, np.ones(len(basis))]).astype(np.float32),
-                   (t @ basis).T.astype(np.float32), pix)
+        coef = np.vstack([(t @ basis).T, np.zeros((1, len(t)))])
+        # C-contiguous float32: BLAS reads them as they are (no copy per call).
+        return cls(np.ascontiguousarray(np.column_stack([basis, np.ones(len(basis))]), dtype=np.float32),
+                   np.ascontiguousarray(coef, dtype=np.float32), np.ascontiguousarray(coef.T, dtype=np.float32), pix)
 
     def zncc(self, patches: np.ndarray) -> np.ndarray:
         """Zero-mean NCC of 8-bit-valued patches (..., N) with every template: (..., T).
@@ -318,12 +341,31 @@ class _TemplateSet:
         glare) scores 0, as it has no shape.
         """
         proj = patches @ self.basis
-        s1 = proj[..., -1].astype(np.float64)
-        s2 = np.einsum("...i,...i->...", patches, patches).astype(np.float64)
-        var = s2 - s1 * s1 / patches.shape[-1]
-        inv = np.zeros_like(var)
-        np.divide(1.0, np.sqrt(var, where=var > 0.5, out=inv), where=var > 0.5, out=inv)
-        return (proj[..., :-1] @ self.coef) * inv[..., None].astype(np.float32)
+        return (proj @ self.coef) * self._inv_spread(proj[..., -1], patches)[..., None]
+
+    def zncc_best(self, patches: np.ndarray) -> np.ndarray:
+        """The best template's score for each patch: :meth:`zncc` ``.max(axis=-1)``, (K, ...).
+
+        The spread is positive, so the maximum is taken on the products
+        before it is divided out (the same value: rounding is monotonic),
+        and across rows (templates in rows: numpy's maximum along a short
+        last axis is ~30x slower). The products run per leading index (K
+        small matrices: below OpenBLAS's size for threads, which on a
+        single core only contend).
+        """
+        flat = patches.reshape(len(patches), -1, patches.shape[-1])
+        proj = flat @ self.basis
+        best = (self.coef_t @ proj.swapaxes(1, 2)).max(axis=1)
+        return (best * self._inv_spread(proj[..., -1], flat)).reshape(patches.shape[:-1])
+
+    @staticmethod
+    def _inv_spread(s1: np.ndarray, patches: np.ndarray) -> np.ndarray:
+        """1 / spread of patches (..., N) with sums ``s1`` (...), float32; 0 for a constant patch (see :meth:`zncc`)."""
+        s1 = s1.astype(np.float64)
+        var = np.einsum("...i,...i->...", patches, patches).astype(np.float64) - s1 * s1 / patches.shape[-1]
+        ok = var > 0.5
+        inv = np.divide(1.0, np.sqrt(var, where=ok, out=np.ones_like(var)), where=ok, out=np.zeros_like(var))
+        return inv.astype(np.float32)
 
 
 def _normalise_rows(a: np.ndarray) -> np.ndarray:
@@ -369,13 +411,16 @@ def _window_index(win: int, pix_rc: np.ndarray, reach: int) -> np.ndarray:
 def _patches(S: np.ndarray, rows: np.ndarray, cols: np.ndarray, size: int, index: np.ndarray) -> np.ndarray:
     """Template patches around points of an image: (K, P, N) from the ``size``-square windows centred there.
 
-    The windows (K, size^2) are cut first (a view of the image, one copy of
-    K small squares), then ``index`` (P, N) from :func:`_window_index`
-    picks every patch of every window in one ``take``.
+    The windows (K, size^2) are cut first (one ``take`` of the flat image at
+    the windows' offsets, a copy of K small squares), then ``index`` (P, N)
+    from :func:`_window_index` picks every patch of every window in one
+    ``take``. The windows must lie inside ``S``.
     """
-    h = size // 2
-    win = np.lib.stride_tricks.sliding_window_view(S, (size, size))[rows - h, cols - h]
-    return np.take(win.reshape(len(rows), size * size), index, axis=1)
+    h, w = size // 2, S.shape[1]
+    g = np.arange(size)
+    offsets = (g[:, None] * w + g[None, :]).ravel()
+    win = np.take(S, ((rows - h) * w + (cols - h))[:, None] + offsets)
+    return np.take(win, index, axis=1)
 
 
 class _StageClock:
@@ -558,7 +603,10 @@ class ScrewDetector:
                      for a in rots], axis=0).astype(np.float32),
         ]
         self.nms_px = int(round(r_px))
+        self._nms_kernel = np.ones((self.nms_px + 1 | 1,) * 2, np.uint8)
         self._strips: _PassStrips | None = None
+        self._rig_inverse: tuple[np.ndarray, np.ndarray] | None = None
+        self._member_hit: tuple[MemberEstimate, tuple, MemberEstimate] | None = None
         # Patch indices in the windows around seeds (+-2 px) and candidates (cross, +-5 px).
         self._srch = 2
         self._bank_index = _window_index(self.tsize + 2 * self._srch, self._bank.pix, self._srch)
@@ -686,7 +734,7 @@ class ScrewDetector:
         """:meth:`detect` without its timing (``clock`` marks the stages)."""
         import cv2
 
-        m = MemberEstimate.from_any(member)
+        m = self._member(member)
         T = np.asarray(T_base_camera, dtype=float)
         h_img, w_img = gray.shape[:2]
         out = FrameDetections(index, "ours")
@@ -708,9 +756,8 @@ class ScrewDetector:
         # each seed to the pixel, +-srch around it.
         h2, w2 = rows // 2, cols // 2
         dog = self._seed_response(cv2.resize(S[: 2 * h2, : 2 * w2], (w2, h2), interpolation=cv2.INTER_AREA))
-        k = self.nms_px + 1 | 1
-        peak = (dog >= cv2.dilate(dog, np.ones((k, k), np.uint8))) & ok2 & (dog >= self.seed_threshold)
-        pr, pc = np.nonzero(peak)
+        peak = (dog >= cv2.dilate(dog, self._nms_kernel)) & ok2 & (dog >= self.seed_threshold)
+        pr, pc = np.divmod(np.flatnonzero(peak), peak.shape[1])  # (1-D nonzero: ~7x faster than 2-D here)
         order = np.argsort(-dog[pr, pc])[: self.max_seeds]
         pr = _clamp(2 * pr[order] + 1, 0, rows - 1)
         pc = _clamp(2 * pc[order] + 1, 0, cols - 1)
@@ -733,16 +780,15 @@ class ScrewDetector:
         # gather of every patch, one matrix product for every template.
         ncc = self._bank.zncc(_patches(S, sr, sc, n + 2 * srch, self._bank_index))
         K, nb = len(sr), 2 * srch + 1
-        best_t = ncc.max(axis=1).argmax(axis=1)
-        z = ncc[np.arange(K), :, best_t].reshape(K, nb, nb)  # each seed's best template
-        flat = z.reshape(K, -1).argmax(axis=1)
-        a, b = np.divmod(flat, nb)
-        score = z.reshape(K, -1)[np.arange(K), flat]
+        i = np.arange(K)
+        per_t = ncc.max(axis=1)  # (K, T): each template's best over the neighbourhood
+        best_t = per_t.argmax(axis=1)
+        score = per_t[i, best_t]
+        z = ncc[i, :, best_t].reshape(K, nb, nb)  # each seed's best template
+        a, b = np.divmod(z.reshape(K, -1).argmax(axis=1), nb)
         acc = score >= np.where(spred, self.predicted_threshold, self.threshold)
         a3, b3 = _clamp(a, 1, nb - 2), _clamp(b, 1, nb - 2)
-        i = np.arange(K)
-        dy = _parabola_vertex(z[i, a3 - 1, b3], z[i, a3, b3], z[i, a3 + 1, b3])
-        dx = _parabola_vertex(z[i, a3, b3 - 1], z[i, a3, b3], z[i, a3, b3 + 1])
+        dy, dx = _peak_offsets(z, a3, b3)
         cr = (sr + a3 - srch + dy)[acc]
         cc = (sc + b3 - srch + dx)[acc]
         clock("bank")
@@ -770,7 +816,7 @@ class ScrewDetector:
         p_st = np.full_like(p_plane, np.nan)
         seen_right = np.zeros(len(kept), dtype=bool)
         if self.use_right and right_gray is not None and rig is not None:
-            T_base_right = T @ invert_transform(rig.T_right_left)
+            T_base_right = T @ self._T_left_right(rig)
             # The gate: around the head plane measured so far in the pass, or
             # wider around the nominal plane until it is measured.
             centre = 0.0 if plane_offset_m is None else float(plane_offset_m)
@@ -817,6 +863,24 @@ class ScrewDetector:
         clock("output")
         return out
 
+    def _member(self, member: object) -> MemberEstimate:
+        """``MemberEstimate.from_any(member)``, kept while the same estimate comes back unchanged (every frame of a pass)."""
+        if not isinstance(member, MemberEstimate):
+            return MemberEstimate.from_any(member)
+        values = (tuple(member.point), tuple(member.direction), member.width_m)
+        hit = self._member_hit
+        if hit is None or hit[0] is not member or hit[1] != values:
+            hit = self._member_hit = (member, values, MemberEstimate.from_any(member))
+        return hit[2]
+
+    def _T_left_right(self, rig: object) -> np.ndarray:
+        """``inv(rig.T_right_left)`` (4, 4), computed once per rig calibration."""
+        T_rl = np.asarray(rig.T_right_left, dtype=float)
+        hit = self._rig_inverse
+        if hit is None or not np.array_equal(hit[0], T_rl):
+            hit = self._rig_inverse = (T_rl.copy(), invert_transform(T_rl))
+        return hit[1]
+
     def _seed_response(self, S2: np.ndarray) -> np.ndarray:
         """|NCC| (zero-mean, ``TM_CCOEFF_NORMED``) of the two seed templates on the half-resolution strip, the max.
 
@@ -861,16 +925,16 @@ class ScrewDetector:
         if not ok.any():
             return r, c
         nb = 2 * k + 1
-        res = self._cross.zncc(_patches(S, ri[ok], ci[ok], self.tsize + 2 * k, self._cross_index)
-                               ).max(axis=-1).reshape(-1, nb, nb)
+        res = self._cross.zncc_best(_patches(S, ri[ok], ci[ok], self.tsize + 2 * k, self._cross_index)
+                                    ).reshape(-1, nb, nb)
         j = np.arange(len(res))
         flat = res.reshape(len(res), -1).argmax(axis=1)
         a, b = np.divmod(flat, nb)
         best = res.reshape(len(res), -1)[j, flat]
         a1, b1 = _clamp(a, 1, nb - 2), _clamp(b, 1, nb - 2)
         inner = (a > 0) & (a < nb - 1) & (b > 0) & (b < nb - 1)
-        dy = np.where(inner, _parabola_vertex(res[j, a1 - 1, b1], res[j, a1, b1], res[j, a1 + 1, b1]), 0.0)
-        dx = np.where(inner, _parabola_vertex(res[j, a1, b1 - 1], res[j, a1, b1], res[j, a1, b1 + 1]), 0.0)
+        dy, dx = _peak_offsets(res, a1, b1)
+        dy, dx = np.where(inner, dy, 0.0), np.where(inner, dx, 0.0)
         move = best >= self.cross_threshold
         r, c = r.copy(), c.copy()
         sel = np.flatnonzero(ok)[move]
@@ -935,7 +999,7 @@ class ScrewDetector:
         base = (np.arange(len(j)) * h * w)[:, None, None] + (rr[j] - top[j, None, None] - half) * w \
             + (cc[j] - left[j, None, None] - half)
         pix = self._cross.pix[:, 0] * w + self._cross.pix[:, 1]
-        res = self._cross.zncc(np.take(win, base[..., None] + pix)).max(axis=-1)  # (J, steps, 3)
+        res = self._cross.zncc_best(np.take(win, base[..., None] + pix))  # (J, steps, 3)
         ns = len(steps)
         flat = res.reshape(len(j), -1).argmax(axis=1)
         a, b = np.divmod(flat, 3)

@@ -21,7 +21,8 @@ Frames: the *member frame* has x along the member (its direction), z up
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import copy
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -211,7 +212,9 @@ class StripWarp:
         T = np.asarray(T_base_camera, dtype=float)
         if s0 is None:
             s0 = self.s0 + float(self.R_base_member[:, 0] @ (T[:3, 3] - self.T_base_camera[:3, 3]))
-        out = replace(self, s0=float(s0), T_base_camera=T)
+        # A shallow copy (the maps are shared; dataclasses.replace re-runs __init__, 4x slower).
+        out = copy.copy(self)
+        out.s0, out.T_base_camera = float(s0), T
         uv = out.raw_uv(self.nodes[:, 0], self.nodes[:, 1])
         dev = float(np.max(np.abs(uv - self.nodes_uv))) if len(uv) else np.inf
         if not dev <= tol_px:
@@ -243,7 +246,10 @@ class StripWarp:
 
 
 def _project_base(camera: object, T_base_camera: np.ndarray, p_base: np.ndarray) -> np.ndarray:
-    p_cam = transform_points(invert_transform(T_base_camera), p_base)
+    # transform_points(invert_transform(T), p), without building the 4x4 inverse.
+    T = np.asarray(T_base_camera, dtype=float)
+    R, t = T[:3, :3], T[:3, 3]
+    p_cam = p_base @ R + (-R.T @ t)
     uv = camera.project(p_cam, distort=True)
     uv[p_cam[:, 2] <= 0] = np.nan
     return uv

@@ -248,3 +248,23 @@ def test_pass_makes_maps_once_and_finds_what_new_maps_find(rig, scene):
     # the third frame moved 0.5 mm across the member (0.8 px): new maps
     assert reuse.maps_made == 4
     assert fresh.maps_made == 6
+
+
+def test_a_predicted_head_stays_predicted_when_a_plain_seed_finds_it_too(rig, scene, frame):
+    """NMS keeps the strongest candidate per head; a prediction on that head must carry over.
+
+    Otherwise a plain seed on the same pixel (equal or higher score) takes the head and
+    holds it to the unpredicted threshold (scene 7 night, 30/m: a pass-start head lost).
+    """
+    T, L, R = frame
+    uv, ok = _in_view(rig, T, scene)
+    P = np.array([s.position for s in scene])[ok]
+    det = ScrewDetector()
+    plain = det.detect(L, rig.left, T, MEMBER, right_gray=R, rig=rig)
+    assert len(plain.candidates) == ok.sum() and not any(c.predicted for c in plain.candidates)
+    # these heads are strong: the plain seeds find every one, so each predicted seed meets a plain one
+    fd = det.detect(L, rig.left, T, MEMBER, right_gray=R, rig=rig, predicted_base=P[:2])
+    flagged = [c for c in fd.candidates if c.predicted]
+    assert len(fd.candidates) == ok.sum() and len(flagged) == 2
+    for c in flagged:
+        assert np.min(np.linalg.norm(P[:2] - c.p_base, axis=1)) < 3e-4

@@ -10,6 +10,7 @@ import pytest
 from screwsight.member import MemberEstimate
 from screwsight.screws import ScrewDetector, ScrewTracker, map_pass
 from screwsight.screws.detect import Candidate
+from screwsight.screws.mapping import views_of_points
 from screwsight.screws.synthetic import SyntheticScrew, render_member_view, screw_positions_along
 from screwsight.sim.camera import bumblebee2_rig
 from screwsight.transforms import check_rigid, invert_transform, look_at_rotation, make_transform
@@ -323,3 +324,117 @@ def test_pass_coverage_ends_where_a_head_leaves_the_images(rig):
     (a, b), = pass_coverage({0: T0, 1: T1}, {0, 1}, rig, heads, 0.008, step_m=0.0005)
     assert a == pytest.approx(min(both.min(), two_left.min()), abs=step + 5e-4)
     assert pass_coverage({}, set(), rig, heads, 0.008) == []
+
+
+def _right_view(rig, T_base_right, p, *, score=0.75, offset_px=0.0, index=0):
+    """Another frame's right image detected alone: a candidate at the projection of ``p`` (raw right px)."""
+    from screwsight.screws.detect import FrameDetections
+
+    uv = rig.right.project((invert_transform(T_base_right) @ np.append(p, 1))[:3][None])[0] + [offset_px, 0.0]
+    c = Candidate(float(uv[0]), float(uv[1]), score, True, p.copy(), False, None, "dark_ground", True, None)
+    return FrameDetections(index, "ours", [c])
+
+
+@pytest.mark.parametrize("left, right, dh, offset_px, mapped", [
+    (0.65, 0.8, 0.0, None, False),    # weak left match, no other image: stays out (the one-view rule)
+    (0.65, 0.8, 0.0, 0.3, True),      # ... found by the right image of the frame before, where predicted
+    (0.65, 0.8, 0.0, 5.0, False),     # ... a candidate 5 px (3 mm) off the prediction is another point
+    (0.65, 0.6, 0.0, 0.3, False),     # the frame's own pair must still agree (right NCC >= 0.7)
+    (0.65, 0.8, 0.0095, 0.3, False),  # on the member face: the height gate still applies
+])
+def test_single_view_with_a_weak_left_match_needs_another_right_image(rig, left, right, dh, offset_px, mapped):
+    """A pass-end head: the left camera sees it in the last frame only, the right one (120 mm ahead) before."""
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [0.15])[0]
+    n = MEMBER.R_base_member()[:, 2]
+    T = _up(0.0)
+    trk.update(_view(rig, T, p, score=left, right=right, p_stereo=p - dh * n, index=1), rig.left, T)
+    T_prev = _up(-0.1)
+    T_base_right = T_prev @ invert_transform(rig.T_right_left)
+    targets = trk.right_view_targets(0, rig.right, T_base_right)
+    if right >= trk.single_min_right_ncc:
+        assert len(targets) == 1  # the head is in the previous frame's right image
+    assert trk.right_view_targets(1, rig.right, T @ invert_transform(rig.T_right_left)) == []  # not its own frame
+    if offset_px is not None and targets:
+        trk.add_right_views(_right_view(rig, T_base_right, p, offset_px=offset_px, index=0), rig.right,
+                            T_base_right, targets)
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "stereo, one view" and out[0].views == 1
+        assert np.linalg.norm(out[0].position - p) < 1e-6
+
+
+class _SeedsMiss(ScrewDetector):
+    """Our detector, but its seeds never find the head at ``p`` in the left images (found only where predicted)."""
+
+    def __init__(self, rig, p, also_right=False):
+        super().__init__()
+        self.left_camera, self.p, self.also_right = rig.left, p, also_right
+
+    def detect(self, gray, camera, *args, predicted_base=None, **kw):
+        fd = super().detect(gray, camera, *args, predicted_base=predicted_base, **kw)
+        pred = np.zeros((0, 3)) if predicted_base is None else np.asarray(predicted_base).reshape(-1, 3)
+        if (camera is self.left_camera or self.also_right) and not (
+                len(pred) and np.min(np.linalg.norm(pred - self.p, axis=1)) < 0.005):
+            fd.candidates = [c for c in fd.candidates if np.linalg.norm(c.p_base - self.p) > 0.01]
+        return fd
+
+
+@pytest.mark.parametrize("also_right, mapped", [(False, True), (True, False)])
+def test_pass_end_head_missed_by_the_left_seeds_is_seeded_from_the_right_images(rig, also_right, mapped):
+    """A head whole in the last left image only, which the left seeds miss: the right images before find it."""
+    R = look_at_rotation(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
+    s_end = 0.15  # whole in the left image of the last frame (x = 0) only; in the right one of x = -0.1 too
+    heads = screw_positions_along(MEMBER, [-0.15, -0.1, -0.05, 0.0, s_end])
+    screws = [SyntheticScrew(p, cross_angle_rad=0.4 * i) for i, p in enumerate(heads)]
+    frames = []
+    for k, x in enumerate([-0.2, -0.1, 0.0]):  # 10 images per metre
+        T = make_transform(R, np.array([x, 0.0, 1.2]))
+        frames.append(_Frame(k, T, render_member_view(rig.left, T, MEMBER, screws, seed=k),
+                             render_member_view(rig.right, T @ invert_transform(rig.T_right_left), MEMBER, screws,
+                                                seed=50 + k)))
+    in_left = views_of_points(heads[-1:], np.array([0.008]), {f.index: f.T_base_camera for f in frames}, set(), rig)[0]
+    assert in_left[0] == 1
+    plain = map_pass(frames, rig, MEMBER)
+    assert np.min(np.linalg.norm([s.position for s in plain.screws] - heads[-1], axis=1)) < 5e-4  # found by seeds
+    res = map_pass(frames, rig, MEMBER, detector=_SeedsMiss(rig, heads[-1], also_right))
+    d = [np.linalg.norm(s.position - heads[-1]) for s in res.screws]
+    assert (min(d, default=1.0) < 5e-4) == mapped
+    if mapped:
+        s = res.screws[int(np.argmin(d))]
+        assert s.views == 1 and s.evidence == "stereo, one view"
+
+
+@pytest.mark.parametrize("n_heads, n_face", [(9, 9), (10, 9), (9, 10), (4, 12), (12, 0), (3, 2)])
+def test_head_level_is_the_heads_whatever_the_split_with_the_face(n_heads, n_face):
+    """Heads 3.3 mm below the nominal plane, the face's texture one board thickness above them.
+
+    An even split once put the plain median in the gap between the levels (scene 5 night 10/m).
+    """
+    trk = ScrewTracker(MEMBER)
+    rng = np.random.default_rng(n_heads * 31 + n_face)
+    heads = -0.0033 + rng.normal(0.0, 2e-4, n_heads)
+    face = heads.mean() + trk.board_thickness_m + rng.normal(0.0, 3e-4, n_face)
+    level = trk._head_level(list(np.concatenate([heads, face])))
+    # the stereo scatter of one head's height is ~0.4 mm; the median of >= 3 heads is well inside 0.5 mm
+    assert abs(level - (-0.0033)) < 5e-4
+
+
+@pytest.mark.parametrize("level_m, expected", [(0.003, 0.003), (-0.004, -0.004), (0.007, None)])
+def test_running_plane_above_half_a_board_is_not_trusted(rig, level_m, expected):
+    """A level > board/2 above the nominal plane may be the face's texture: the detector keeps its wide gate."""
+    trk = ScrewTracker(MEMBER)
+    z = MEMBER.R_base_member()[:, 2]
+    heads = screw_positions_along(MEMBER, [-0.05, 0.0, 0.05])
+    for k, x in enumerate([0.0, 0.02]):
+        T = _up(x)
+        fds = [_view(rig, T, p, p_stereo=p + level_m * z, index=k) for p in heads]
+        fd = fds[0]
+        fd.candidates = [c for f in fds for c in f.candidates]
+        trk.update(fd, rig.left, T)
+    got = trk.running_plane_offset()
+    if expected is None:
+        assert got is None
+    else:
+        assert got == pytest.approx(expected, abs=1e-6)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..member import MemberEstimate
 
-__all__ = ["SimFrame", "PassSimulator", "Progress", "common_arguments"]
+__all__ = ["SimFrame", "PassSimulator", "Progress", "common_arguments", "sources_label"]
 
 
 @dataclass
@@ -61,6 +61,19 @@ def common_arguments(parser, ipm_default: str) -> None:
     parser.add_argument("--member", choices=("locate", "gt"), default="locate",
                         help="member line for the detectors: the locator's estimate (default; the truth if it "
                              "finds none) or the ground truth")
+
+
+def sources_label(sources: Iterable[str]) -> str:
+    """Where the member lines came from, short enough for a plot title.
+
+    The full sources (with the locator's reasons) are printed and in the CSV;
+    the title keeps each one's head: ``locator (3), ground truth (1)``.
+    """
+    heads: dict[str, int] = {}
+    for src in sources:
+        head = src.split(" (")[0]
+        heads[head] = heads.get(head, 0) + 1
+    return ", ".join(f"{h} ({n})" if len(heads) > 1 else h for h, n in sorted(heads.items()))
 
 
 def parse_list(text: str, kind=float) -> list:

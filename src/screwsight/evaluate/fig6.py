@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..fileio import atomic_write_bytes, atomic_write_text
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_list, run_methods
+    from ._screwpass import PassSimulator, Progress, parse_list, run_methods, sources_label
 
     out = Path(args.out)
     seed = parse_list(args.scenes, str)[0]
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         ax.set_ylabel("correlation")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("Fig. 6 in the simulator; member: " + "; ".join(sorted(sources)), fontsize=9)
+    fig.suptitle("Fig. 6 in the simulator; member: " + sources_label(sources), fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)

@@ -4,9 +4,10 @@ For each lighting (morning, afternoon, night) and each sampling rate (10-50
 images per metre), a 1 m pass under the scene's central joist is simulated;
 both detectors run on the same images; the paper's per-image protocol gives
 the TP and FP counts (its Fig. 7 plots counts it calls rates), and the fused
-3D map gives recall (over the member's screws with the whole head in at
-least two of the pass's images, left or right camera; beside it the recall
-over every screw in at least one left image),
+3D map gives recall (over the pass's coverage: the member's screws with
+the whole head in at least one left image and in at least two of the pass's
+images, left or right camera; beside it the recall over every screw in at
+least one left image),
 precision and position error. With several ``--scenes``
 the counts add up over the scenes and the map figures pool their screws.
 
@@ -154,6 +155,8 @@ def _summary(rows, lightings, rates) -> str:
 
 
 def _plot(rows, lightings, rates, path, sources) -> None:
+    from ._screwpass import sources_label
+
     import io
 
     import matplotlib
@@ -180,7 +183,7 @@ def _plot(rows, lightings, rates, path, sources) -> None:
         ax.set_xlabel("images per metre")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Fig. 7 in the simulator: paper (dashed) vs ours (solid); member: " + "; ".join(sorted(sources)),
+    fig.suptitle("Fig. 7 in the simulator: paper (dashed) vs ours (solid); member: " + sources_label(sources),
                  fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()

@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from ..evaluate.metrics import score_pass
     from ..fileio import atomic_write_bytes, atomic_write_text
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_list, run_methods
+    from ._screwpass import PassSimulator, Progress, parse_list, run_methods, sources_label
 
     out = Path(args.out)
     seed = parse_list(args.scenes, str)[0]
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_ylabel("detections")
     axes[1].legend(fontsize=8)
-    fig.suptitle(f"Fig. 8 in the simulator; member: {src}", fontsize=9)
+    fig.suptitle(f"Fig. 8 in the simulator; member: {sources_label([src])}", fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)

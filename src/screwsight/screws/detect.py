@@ -802,8 +802,14 @@ class ScrewDetector:
         kept: list[tuple[float, float, float, int, bool]] = []
         min_d = self.head_diameter_m / self.res_m * 0.75
         for c in cands:
-            if all((c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 >= min_d ** 2 for q in kept):
+            near = [i for i, q in enumerate(kept) if (c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 < min_d ** 2]
+            if not near:
                 kept.append(c)
+            elif c[4]:
+                # A track predicted this head: the kept (stronger) candidate on it is predicted too,
+                # or a plain seed on the same pixel would hold it to the unpredicted threshold.
+                q = kept[near[0]]
+                kept[near[0]] = (q[0], q[1], q[2], q[3], True)
         if not kept:
             out.max_corr = float(np.max(ncc)) if ncc.size else float("nan")
             return out

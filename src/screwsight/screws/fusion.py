@@ -16,7 +16,12 @@ screws along the pass:
    ``merge_m`` are merged (a screw lost and found again);
 4. *look back* (``map_pass``): after the pass every frame is searched again
    for the screws first detected in a later frame
-   (:meth:`ScrewTracker.look_back_targets`, :meth:`ScrewTracker.add_look_back`);
+   (:meth:`ScrewTracker.look_back_targets`, :meth:`ScrewTracker.add_look_back`),
+   and a one-view track with a weak left match is searched in the other
+   frames' right images (:meth:`ScrewTracker.right_view_targets`,
+   :meth:`ScrewTracker.add_right_views`); last, the right images seed the
+   pass-end heads whole in one left image that the left seeds missed
+   (:meth:`ScrewTracker.add_seeded`);
 5. *score*: ``confidence = (views / expected views) * mean NCC``: a real screw
    is found in most of the images that see it, a glint or a distractor in
    one or two of many. The map keeps screws with ``confidence >=
@@ -92,6 +97,9 @@ class Track:
     expected: int = 0
     position: np.ndarray | None = None
     look_back_misses: int = 0
+    #: (frame, NCC) of other frames' right images that found a one-view track
+    #: where its stereo pair placed it (:meth:`ScrewTracker.add_right_views`).
+    right_views: list[tuple[int, float]] = field(default_factory=list)
 
     def update_position(self) -> None:
         """Running position (for the predictions): median of the head-plane points."""
@@ -246,6 +254,12 @@ class ScrewTracker:
         the height of a true head scatters by 1.2 mm (SD; worst 4.1 mm on
         the simulator's passes) against the face 9.5 mm above; 19 mm
         admits the two pass-start images of 50 images per metre.
+    right_view_gate_px : float
+        Largest distance, px, between a one-view track's projection into
+        another frame's right image and the detector's candidate there for
+        it to count as a right view (:meth:`add_right_views`). One frame's
+        stereo pair places a head to ~0.4 mm (0.7 px at 290 mm); on scenes
+        1-6 the true one-view screws were found within 0.7 px.
 
     Attributes
     ----------
@@ -261,7 +275,7 @@ class ScrewTracker:
                  stereo_height_gate_m: float = 0.002, single_min_ncc: float = 0.7,
                  single_min_right_ncc: float = 0.7, single_height_gate_m: float = 0.0015,
                  look_back_min_right_ncc: float = 0.7, look_back_max_misses: int = 2,
-                 min_mono_travel_m: float = 0.019) -> None:
+                 min_mono_travel_m: float = 0.019, right_view_gate_px: float = 2.0) -> None:
         self.member = MemberEstimate.from_any(member)
         self.R = self.member.R_base_member()
         self.gate_px = float(gate_px)
@@ -287,6 +301,7 @@ class ScrewTracker:
         self.look_back_min_right_ncc = float(look_back_min_right_ncc)
         self.min_mono_travel_m = float(min_mono_travel_m)
         self.look_back_max_misses = int(look_back_max_misses)
+        self.right_view_gate_px = float(right_view_gate_px)
 
     def predicted_points(self, camera: object, T_base_camera: np.ndarray) -> np.ndarray:
         """(P, 3) where the tracks (>= ``min_predict_views`` views) meet the nominal head plane seen from a frame, ``base``.
@@ -448,6 +463,94 @@ class ScrewTracker:
             t.look_back_misses = 0 if j in found else t.look_back_misses + 1
         return added
 
+    def right_view_targets(self, frame: int, camera_right: object, T_base_right: np.ndarray) -> list[Track]:
+        """One-view tracks that another frame's right image may confirm (:meth:`add_right_views`).
+
+        A track seen in one left image, confirmed there by the right image
+        (NCC >= ``single_min_right_ncc``) but with a left match below
+        ``single_min_ncc``, not yet found in another right image, first seen
+        in a frame other than ``frame``, whose position on the measured head
+        plane projects ``edge_margin_px`` inside the right image of
+        ``frame`` (pose ``T_base_right``).
+        """
+        todo = []
+        for t in self.tracks:
+            if t.position is None or t.views != 1 or t.right_views or t.observations[0].frame == frame:
+                continue
+            c = t.observations[0].candidate
+            if c.stereo and c.score < self.single_min_ncc and (c.right_score or -1.0) >= self.single_min_right_ncc:
+                todo.append(t)
+        _, inside = self._project(todo, camera_right, T_base_right)
+        return [t for t, ok in zip(todo, inside) if ok]
+
+    def add_right_views(self, dets: FrameDetections, camera_right: object, T_base_right: np.ndarray,
+                        targets: list[Track]) -> None:
+        """Record, for each target, a detection in another frame's right image at its predicted place.
+
+        Parameters
+        ----------
+        dets : FrameDetections
+            The right image of frame ``dets.index`` detected as a camera of
+            its own (no stereo check: the left-only thresholds), with the
+            targets' positions predicted (pixels of ``camera_right``).
+        camera_right : PinholeCamera
+            Raw right camera.
+        T_base_right : ndarray (4, 4)
+            The right camera's pose at that frame.
+        targets : list of Track
+            From :meth:`right_view_targets` for this frame.
+        """
+        pred, _ = self._project(targets, camera_right, T_base_right)
+        cands = _usable(dets.candidates)
+        if not cands:
+            return
+        uv = np.array([[c.u, c.v] for c in cands])
+        for t, p in zip(targets, pred):
+            d = np.hypot(*(uv - p).T)
+            k = int(np.argmin(d))
+            if d[k] <= self.right_view_gate_px:
+                t.right_views.append((int(dets.index), float(cands[k].score)))
+
+    def add_seeded(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray,
+                   points_base: np.ndarray, right_views: list[list[tuple[int, float]]]) -> list[Candidate]:
+        """Open tracks for heads other frames' right images found, at their predicted places in one left image.
+
+        Parameters
+        ----------
+        dets : FrameDetections
+            The left image detected again with ``points_base`` predicted
+            (the stereo check on).
+        camera : PinholeCamera
+            Raw left camera.
+        T_base_camera : ndarray (4, 4)
+            The frame's pose.
+        points_base : ndarray (P, 3)
+            The heads on the measured head plane, ``base``.
+        right_views : list of list of (int, float)
+            For each point, the (frame, NCC) of the right images that found it.
+
+        Returns
+        -------
+        list of Candidate
+            The candidates that opened a track (to append to the frame's detections).
+        """
+        p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)), np.asarray(points_base, float))
+        pred = camera.project(p_cam, distort=True)
+        used = np.array([[o.candidate.u, o.candidate.v] for t in self.tracks for o in t.observations
+                         if o.frame == dets.index]).reshape(-1, 2)
+        cands = [c for c in _usable(dets.candidates)
+                 if not len(used) or np.min(np.hypot(*(used - [c.u, c.v]).T)) > self.gate_px]
+        added = []
+        for k, j in enumerate(self._associate(cands, pred)):
+            if j >= 0:
+                t = Track(self._next, expected=1, right_views=list(right_views[j]))
+                self._next += 1
+                t.observations.append(Observation(dets.index, cands[k], np.asarray(T_base_camera, float)))
+                t.update_position()
+                self.tracks.append(t)
+                added.append(cands[k])
+        return added
+
     def running_plane_offset(self) -> float | None:
         """The head plane's height above the nominal one from the stereo views so far, or None.
 
@@ -458,7 +561,15 @@ class ScrewTracker:
               and (h := t.stereo_height(self.head_origin, self.R[:, 2])) is not None]
         if len(hs) < 3:
             return None
-        return self._head_level(hs)
+        level = self._head_level(hs)
+        # A level more than half a board above the nominal plane is ambiguous: the
+        # face's texture under a locator a few mm high (scene 4 afternoon: +7.4 mm,
+        # the heads at -2.5), or the heads under a locator several mm low. Keep the
+        # detector's wide gate around the nominal plane so heads below it stay in
+        # view; the map's plane (screws()) decides at the end with both levels seen.
+        if level > 0.5 * self.board_thickness_m:
+            return None
+        return level
 
     def _head_level(self, hs: list[float]) -> float:
         """The heads' level among per-track stereo heights (m above the nominal plane).
@@ -468,16 +579,20 @@ class ScrewTracker:
         heads. When the locator's line is a few mm high the face comes
         within the detector's initial gate, and a plain median can lock onto
         the face (scene 3, afternoon: the pass then mapped 18 screws on the
-        face, none true). So: the median of the tracks; if at least two
-        tracks lie one board thickness below it (+-3 mm), the heads are
-        there.
+        face, none true). So: the lower median of the tracks; if at least
+        two tracks lie one board thickness below it (+-3 mm), the heads are
+        there; the level is the median of that cluster (else of the tracks
+        within 3 mm of the lower median).
         """
-        h = np.asarray(hs, dtype=float)
-        m = float(np.median(h))
+        h = np.sort(np.asarray(hs, dtype=float))
+        # The lower median is always one of the tracks' heights: with heads and
+        # face tracks evenly split, the plain median falls in the 9.5 mm gap
+        # between the two levels and matches neither (scene 5 night, 10/m: 9 and
+        # 9 tracks, plane +1.2 mm, every head rejected).
+        m = float(h[(len(h) - 1) // 2])
         low = h[np.abs(h - (m - self.board_thickness_m)) <= 0.003]
-        if len(low) >= 2:
-            m = float(np.median(low))
-        return float(np.clip(m, -0.01, 0.01))
+        level = low if len(low) >= 2 else h[np.abs(h - m) <= 0.003]
+        return float(np.clip(np.median(level), -0.01, 0.01))
 
     def _plane_offset(self, tracks: list[Track]) -> float:
         """Height of the real head plane above the nominal one, from stereo (0 without).
@@ -529,12 +644,19 @@ class ScrewTracker:
         disparity), the member face is 9.5 mm above the heads. Accepted: a
         strong match in both images (NCC >= ``single_min_ncc`` left,
         ``single_min_right_ncc`` right) triangulated within
-        ``single_height_gate_m`` of the measured head plane.
+        ``single_height_gate_m`` of the measured head plane. A weaker left
+        match (below ``single_min_ncc``, still above the detector's
+        threshold) is accepted when another frame's right image found the
+        head where the pair placed it (``Track.right_views``): at the pass's
+        end the right camera, 120 mm ahead, sees a head in the frames before
+        the one its left camera first sees it in.
         """
         if t.views != 1 or not t.stereo_views:
             return False
         c = next(o.candidate for o in t.observations if o.candidate.stereo)
-        if c.score < self.single_min_ncc or (c.right_score or -1.0) < self.single_min_right_ncc:
+        if (c.right_score or -1.0) < self.single_min_right_ncc:
+            return False
+        if c.score < self.single_min_ncc and not t.right_views:
             return False
         h = t.stereo_height(self.head_origin, self.R[:, 2])
         return h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m
@@ -568,11 +690,13 @@ class ScrewTracker:
             for o in out:
                 if np.linalg.norm(o.position - t.position) < self.merge_m:
                     o.observations.extend(t.observations)
+                    o.right_views.extend(t.right_views)
                     o.expected = max(o.expected, t.expected)
                     o.update_position()
                     break
             else:
-                out.append(Track(t.id, list(t.observations), t.expected, t.position.copy()))
+                out.append(Track(t.id, list(t.observations), t.expected, t.position.copy(),
+                                 right_views=list(t.right_views)))
         return out
 
     def screws(self, all_tracks: bool = False) -> list[MappedScrew]:

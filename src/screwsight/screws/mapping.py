@@ -17,8 +17,8 @@ import numpy as np
 
 from ..errors import ScrewsightError
 from ..member import MemberEstimate
-from ..transforms import invert_transform
-from .detect import METHODS, FrameDetections, ScrewDetector, detect_paper, to_gray
+from ..transforms import invert_transform, transform_points
+from .detect import METHODS, FrameDetections, ScrewDetector, backproject_to_plane, detect_paper, to_gray
 from .fusion import MappedScrew, ScrewTracker
 
 __all__ = ["PassResult", "map_pass", "evaluate_pass", "mappable", "pass_coverage", "views_of_points"]
@@ -45,6 +45,9 @@ class PassResult:
         The fusion state (all tracks, for diagnosis).
     look_back_seconds : float
         Time of the look-back sweep (ours), seconds; not in the frames' ``seconds``.
+    right_search_seconds : float
+        Time of the right views and right seeds (ours, after the look-back),
+        seconds; not in the frames' ``seconds``.
     stereo_frames : set of int
         Indices of the frames with a usable right image (the recording's; ours
         reads it, the paper's detector does not).
@@ -62,6 +65,7 @@ class PassResult:
     screws: list[MappedScrew] = field(default_factory=list)
     tracker: ScrewTracker | None = None
     look_back_seconds: float = 0.0
+    right_search_seconds: float = 0.0
     stereo_frames: set[int] = field(default_factory=set)
     coverage_m: list[tuple[float, float]] = field(default_factory=list)
 
@@ -163,6 +167,10 @@ def map_pass(
         t0 = time.perf_counter()
         _look_back(used, rig, m, det, trk)
         res.look_back_seconds = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        _right_views(used, rig, m, det, trk)
+        _right_seeds(used, rig, m, det, trk, head_diameter_m)
+        res.right_search_seconds = time.perf_counter() - t0
     res.screws = trk.screws()
     plane = trk.running_plane_offset()
     head_line = MemberEstimate(trk.head_origin + (plane or 0.0) * trk.R[:, 2], m.direction, m.width_m)
@@ -271,6 +279,114 @@ def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetect
                            predicted_base=trk.detector_points(targets, rig.left, T), plane_offset_m=plane,
                            index=fd.index)
         fd.candidates.extend(trk.add_look_back(again, rig.left, T, targets))
+
+
+def _right_views(used: list, rig: object, member: MemberEstimate, det: ScrewDetector, trk: ScrewTracker) -> None:
+    """Search the other frames' right images for the one-view tracks with a weak left match.
+
+    At the pass's end a head enters the left view in the last frame only,
+    while the right camera (120 mm ahead) has seen it in the frames before.
+    Each such right image is detected as a camera of its own, with the
+    track's position predicted (the left-only thresholds apply: no stereo
+    check); a candidate at the predicted place is one more image of the head
+    (:meth:`ScrewTracker.add_right_views`), which lets the one-view rule take
+    a left match below its NCC threshold.
+    """
+    plane = trk.running_plane_offset()
+    for f, T, fd, has_right in reversed(used):
+        if not has_right:
+            continue
+        T_base_right = T @ invert_transform(rig.T_right_left)
+        targets = trk.right_view_targets(fd.index, rig.right, T_base_right)
+        if not targets:
+            continue
+        try:
+            right = to_gray(f.load_right())
+        except (ScrewsightError, OSError, ValueError):
+            continue  # read once already; a file that vanished since loses only this look
+        dets = det.detect(right, rig.right, T_base_right, member,
+                          predicted_base=trk.detector_points(targets, rig.right, T_base_right), plane_offset_m=plane,
+                          index=fd.index)
+        trk.add_right_views(dets, rig.right, T_base_right, targets)
+
+
+def _right_seeds(used: list, rig: object, member: MemberEstimate, det: ScrewDetector, trk: ScrewTracker,
+                 head_diameter_m: float) -> None:
+    """Seed the pass-end heads that one left image sees from the right images of the other frames.
+
+    A head whole in one left image only (the pass's end) and missed there by
+    the seeds has no track, so nothing predicts it. The right camera (120 mm
+    ahead) sees it in the frames before: each right image that sees part of
+    that band of the head line is detected as a camera of its own
+    (left-only thresholds); a candidate more than 10 mm from every
+    track whose point on the measured head plane is whole in exactly one
+    left image of another frame is searched there, predicted, with the
+    stereo check (:meth:`ScrewTracker.add_seeded`). The track it opens has
+    one view and its right views: the one-view rule decides.
+    """
+    plane = trk.running_plane_offset()
+    if plane is None:
+        return
+    n = trk.R[:, 2]
+    origin = trk.head_origin + plane * n
+    poses = {fd.index: T for _, T, fd, _ in used}
+    known = np.array([t.position for t in trk.tracks if t.position is not None]).reshape(-1, 3)
+    # The head line where exactly one left image sees a head whole, and the
+    # right images that see some of it (the other frames': the pass's end).
+    # Only those are detected.
+    s_cam = np.array([float((T[:3, 3] - origin) @ trk.R[:, 0]) for T in poses.values()])
+    line = origin + np.arange(s_cam.min() - 0.5, s_cam.max() + 0.5, 0.002)[:, None] * trk.R[:, 0]
+    dia = np.full(len(line), head_diameter_m)
+    once = line[views_of_points(line, dia, poses, set(), rig)[0] == 1]
+    seeds: dict[int, list[tuple[np.ndarray, int, float]]] = {}
+    for f, T, fd, has_right in used:
+        if not has_right or not len(once):
+            continue
+        own = views_of_points(once, dia[: len(once)], {fd.index: T}, {fd.index}, rig)
+        if not np.any((own[1] > 0) & (own[0] == 0)):
+            continue
+        T_base_right = T @ invert_transform(rig.T_right_left)
+        try:
+            right = to_gray(f.load_right())
+        except (ScrewsightError, OSError, ValueError):
+            continue
+        dets = det.detect(right, rig.right, T_base_right, member, plane_offset_m=plane, index=fd.index)
+        for c in dets.candidates:
+            d = T_base_right[:3, :3] @ rig.right.backproject(np.array([[c.u, c.v]]), distorted=True)[0]
+            c0 = T_base_right[:3, 3]
+            lam = float((origin - c0) @ n) / float(d @ n)
+            p = c0 + lam * d
+            # Near a track: the forward pass, look-back and right views had their chance (and its
+            # nominal-plane position may lie a few mm off with the locator's height error).
+            if lam <= 0 or (len(known) and np.min(np.linalg.norm(known - p, axis=1)) < 0.01):
+                continue
+            sees = [j for j, Tj in poses.items()
+                    if views_of_points(p[None], np.array([head_diameter_m]), {j: Tj}, set(), rig)[0][0]]
+            if len(sees) == 1 and sees[0] != fd.index:
+                seeds.setdefault(sees[0], []).append((p, fd.index, float(c.score)))
+    for f, T, fd, has_right in used:
+        if fd.index not in seeds:
+            continue
+        pts: list[np.ndarray] = []
+        views: list[list[tuple[int, float]]] = []
+        for p, k, sc in seeds[fd.index]:  # one point per head: the right images of several frames
+            near = [i for i, q in enumerate(pts) if np.linalg.norm(q - p) < trk.merge_m]
+            if near:
+                views[near[0]].append((k, sc))
+            else:
+                pts.append(p)
+                views.append([(k, sc)])
+        try:
+            left = to_gray(f.load_left())
+            right = to_gray(f.load_right()) if has_right else None
+        except (ScrewsightError, OSError, ValueError):
+            continue
+        P = np.array(pts)
+        uv = rig.left.project(transform_points(invert_transform(T), P), distort=True)
+        q = backproject_to_plane(rig.left, T, uv, trk.head_origin, n)
+        again = det.detect(left, rig.left, T, member, right_gray=right, rig=rig,
+                           predicted_base=np.where(np.isfinite(q), q, P), plane_offset_m=plane, index=fd.index)
+        fd.candidates.extend(trk.add_seeded(again, rig.left, T, P, views))
 
 
 def evaluate_pass(result: PassResult, ground_truth: object, rig: object, *,

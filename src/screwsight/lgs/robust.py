@@ -531,27 +531,9 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
         sid = (np.cumsum(sign_c != 0) - 1)[cid[sel]]
         s_all = s_all[sel]
     if seeds:
-        SP = np.array([seed.p for seed in seeds])
-        SD = np.array([seed.d for seed in seeds])
-        SN = np.array([seed.n for seed in seeds])
         # The per-sample part of the refinement for all seeds at once
         # (row-wise, the values of a per-seed pass), then all line fits at once.
-        fin = np.isfinite(G)
-        valid = fin.all(axis=1)
-        G = np.where(fin, G, -np.inf)
-        k = np.argmax(G, axis=1)
-        rows = np.flatnonzero(valid & (k > 0) & (k < len(r_) - 1))
-        kr = k[rows]
-        gm, g0, gp = G[rows, kr - 1], G[rows, kr], G[rows, kr + 1]
-        den = gm - 2 * g0 + gp
-        delta = np.where(den < 0, 0.5 * (gm - gp) / np.where(den < 0, den, -1.0), 0.0)
-        thr = np.array([max(1.0, seed.contrast / 3.0) for seed in seeds])
-        strong = g0 > thr[sid[rows]]
-        rows, kr, delta, g0 = rows[strong], kr[strong], delta[strong], g0[strong]
-        off = r_[kr] + delta * 0.5
-        srow = sid[rows]
-        pts_all = SP[srow] + s_all[rows, None] * SD[srow] + off[:, None] * SN[srow]
-        for e in _fit_edge_lines(seeds, params, pts_all, g0, srow, step_s):
+        for e in _fit_edge_profiles(seeds, params, G, sid, s_all, r_, step_s):
             if (e is not None and e.length >= params.min_edge_px and e.residual_px <= params.max_edge_residual_px
                     and e.contrast >= params.min_contrast):
                 out.append(e)
@@ -634,6 +616,32 @@ def refine_edges(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, params: 
     EP, ED, EN = (np.array([getattr(e, k) for e in edges]) for k in ("p", "d", "n"))
     P = _grid_points((EP[cid] + s_all[:, None] * ED[cid])[:, None, :], r[None, :, None] * EN[cid][:, None, :])
     g = sample_image(gx, P) * EN[cid, :1] + sample_image(gy, P) * EN[cid, 1:]
+    return _fit_edge_profiles(edges, params, g, cid, s_all, r, step)
+
+
+def _fit_edge_profiles(edges: list[EdgeLine], params: RobustParams, g: np.ndarray, cid: np.ndarray,
+                       s_all: np.ndarray, r: np.ndarray, step: float) -> list[EdgeLine | None]:
+    """Subpixel maxima of gradient profiles across edges, then each edge's line fit.
+
+    Parameters
+    ----------
+    edges : list of EdgeLine
+    params : RobustParams
+    g : ndarray, shape (M, len(r))
+        Row i: the gradient along edge ``cid[i]``'s normal at offsets ``r`` px,
+        at ``s_all[i]`` px along it (NaN outside the image).
+    cid : ndarray of int, shape (M,)
+    s_all : ndarray, shape (M,)
+    r : ndarray
+        Offsets across the edge, px (0.5 px apart).
+    step : float
+        Sample step along the edges, px.
+
+    Returns
+    -------
+    list of EdgeLine or None
+        As :func:`_fit_edge_lines`.
+    """
     fin = np.isfinite(g)
     valid = fin.all(axis=1)
     g = np.where(fin, g, -np.inf)
@@ -649,6 +657,7 @@ def refine_edges(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, params: 
     rows, kr, delta, g0 = rows[strong], kr[strong], delta[strong], g0[strong]
     off = r[kr] + delta * 0.5
     srow = cid[rows]
+    EP, ED, EN = (np.array([getattr(e, k) for e in edges]) for k in ("p", "d", "n"))
     pts = EP[srow] + s_all[rows, None] * ED[srow] + off[:, None] * EN[srow]
     return _fit_edge_lines(edges, params, pts, g0, srow, step)
 

@@ -117,6 +117,13 @@ def test_run_command_writes_result_and_skips_bad_frame(tmp_path, rig, truth, fra
     assert all({"u", "v", "score"} <= set(c) for f in d["frames"] for c in f["candidates"])
     assert d["screws"] and all({"position", "views", "score"} <= set(s) for s in d["screws"])
     assert d["evaluation"]["map"]["precision"] == 1.0
+    # the coverage is on the member line, and every mapped screw of the truth lies inside it
+    (cov,) = d["coverage"]
+    p0, v = MEMBER.point, MEMBER.direction
+    np.testing.assert_allclose(cov["start"], p0 + cov["from_m"] * v, atol=1e-5)
+    np.testing.assert_allclose(cov["end"], p0 + cov["to_m"] * v, atol=1e-5)
+    for sc in d["screws"]:
+        assert cov["from_m"] - 0.005 <= (np.asarray(sc["position"]) - p0) @ v <= cov["to_m"] + 0.005
     assert len(list((tmp_path / "ov").glob("*.png"))) == 3
 
 

@@ -122,3 +122,20 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
 
 def member(start, end, width=0.025, mid=0):
     return Member(mid, "joist", np.asarray(start, float), np.asarray(end, float), width, 0.019)
+
+
+def screwed_face_view(rig, z_face=2.0, **render_kw):
+    """A member 1 m above an oblique camera, screw heads every 110 mm hanging 9.5 mm below its face.
+
+    Returns ``(member, T_base_camera, left, right)``; ``render_kw`` go to :func:`render_pair`
+    (face level 150 and seed 3 unless given).
+    """
+    m = member([-1.0, -0.3, z_face], [1.0, 0.5, z_face])
+    d = (m.end - m.start) / np.linalg.norm(m.end - m.start)
+    aim = m.start + np.linalg.norm(m.end - m.start) / 2 * d + np.array([0.003, 0.002, 0.0])
+    T = camera_below(aim, 1.0, tilt_deg=6.0, yaw_deg=np.degrees(np.arctan2(d[1], d[0])) + 50.0, roll_axis=1.9)
+    n = int(np.linalg.norm(m.end - m.start) / 0.11)
+    screws = [m.start + (k + 0.5) / n * (m.end - m.start) - np.array([0.0, 0.0, 0.0095]) for k in range(n)]
+    render_kw = {"seed": 3, "face_level": 150, **render_kw}
+    L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=z_face, screws=screws, **render_kw)
+    return m, T, L, R

@@ -4,7 +4,7 @@ stereo-to-3D step on real images (Middlebury 2014 Motorcycle)."""
 import numpy as np
 import pytest
 
-from lgs_synth import camera_below, member, render_pair
+from lgs_synth import camera_below, member, render_pair, screwed_face_view
 from screwsight.camera import PinholeCamera, StereoRig
 from screwsight.errors import ImageError, TransformError
 from screwsight.lgs import locate_member, member_errors
@@ -317,14 +317,7 @@ def test_screw_heads_below_the_face_do_not_pull_its_height(rig):
     disparity nearer at 1 m; a face-inside match that let them in with a
     third of the weight would be 3 mm low. Tolerance: 1.5 mm, the face
     texture's disparity noise (about 0.05 px, 1 mm) plus margin."""
-    m = member([-1.0, -0.3, Z_FACE], [1.0, 0.5, Z_FACE])
-    d = (m.end - m.start) / np.linalg.norm(m.end - m.start)
-    aim = m.start + np.linalg.norm(m.end - m.start) / 2 * d + np.array([0.003, 0.002, 0.0])
-    T = camera_below(aim, 1.0, tilt_deg=6.0, yaw_deg=np.degrees(np.arctan2(d[1], d[0])) + 50.0, roll_axis=1.9)
-    n = int(np.linalg.norm(m.end - m.start) / 0.11)
-    screws = [m.start + (k + 0.5) / n * (m.end - m.start) - np.array([0.0, 0.0, 0.0095]) for k in range(n)]
-    L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=Z_FACE, screws=screws, seed=3,
-                       face_level=150, face_texture=60.0)
+    m, T, L, R = screwed_face_view(rig, z_face=Z_FACE, face_texture=60.0)
     res = locate_member(L, R, rig, T, method="robust", horizontal=True)
     assert res.status == "ok", res.reason
     assert res.extras["depth_from"] == "face"

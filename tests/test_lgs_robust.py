@@ -4,7 +4,7 @@ the partner of its other edge; screw heads masked under a lamp's falloff."""
 import numpy as np
 import pytest
 
-from lgs_synth import camera_below, member, render_pair
+from lgs_synth import camera_below, member, render_pair, screwed_face_view
 from screwsight.lgs import locate_member, member_errors
 from screwsight.lgs.robust import (RobustParams, _gradients, _mask_heads, _running_median, find_edges, find_pairs,
                                    _partner_seeds, find_partner_edges, find_partner_pairs, refine_edge,
@@ -168,14 +168,8 @@ def test_faint_heads_under_a_lamps_falloff_do_not_pull_the_height():
     measured). Tolerance 1.5 mm, as for the bright heads: the face texture's
     disparity noise (about 0.05 px, 1 mm) plus margin."""
     rig = bumblebee2_rig()
-    m = member([-1.0, -0.3, Z_FACE], [1.0, 0.5, Z_FACE])
-    d = (m.end - m.start) / np.linalg.norm(m.end - m.start)
-    aim = m.start + np.linalg.norm(m.end - m.start) / 2 * d + np.array([0.003, 0.002, 0.0])
-    T = camera_below(aim, 1.0, tilt_deg=6.0, yaw_deg=np.degrees(np.arctan2(d[1], d[0])) + 50.0, roll_axis=1.9)
-    n = int(np.linalg.norm(m.end - m.start) / 0.11)
-    screws = [m.start + (k + 0.5) / n * (m.end - m.start) - np.array([0.0, 0.0, 0.0095]) for k in range(n)]
-    L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=Z_FACE, screws=screws, seed=3, face_level=150,
-                       face_texture=40.0, face_shading=(0.3, 1.0), screw_levels=(225.0, 90.0))
+    m, T, L, R = screwed_face_view(rig, z_face=Z_FACE, face_texture=40.0, face_shading=(0.3, 1.0),
+                                   screw_levels=(225.0, 90.0))
     res = locate_member(L, R, rig, T, method="robust", horizontal=True)
     assert res.status == "ok", res.reason
     assert res.extras["depth_from"] == "face"

@@ -405,6 +405,17 @@ class ScrewTracker:
                     assigned[r] = c
         return assigned
 
+    def _unclaimed(self, cands: list[Candidate], frame: int) -> list[Candidate]:
+        """The candidates farther than ``gate_px`` from every view the tracks already have in ``frame``.
+
+        Those views belong to other tracks: a later sweep must not hand them out again.
+        """
+        used = np.array([[o.candidate.u, o.candidate.v] for t in self.tracks for o in t.observations
+                         if o.frame == frame]).reshape(-1, 2)
+        if not len(used):
+            return list(cands)
+        return [c for c in cands if np.min(np.hypot(*(used - [c.u, c.v]).T)) > self.gate_px]
+
     def look_back_targets(self, frame: int, camera: object, T_base_camera: np.ndarray) -> list[Track]:
         """Tracks first seen after ``frame`` that project into it: never searched there.
 
@@ -442,15 +453,11 @@ class ScrewTracker:
         pred, _ = self._project(targets, camera, T_base_camera)
         for t in targets:
             t.expected += 1
-        # Candidates the forward pass already used in this frame belong to other tracks.
-        used = np.array([[o.candidate.u, o.candidate.v] for t in self.tracks for o in t.observations
-                         if o.frame == dets.index]).reshape(-1, 2)
         # Only views the right image confirms strongly: the search sits where a
         # track (perhaps a false one) predicts a head, at the lower predicted
         # threshold, so the right image must carry the evidence.
-        cands = [c for c in _usable(dets.candidates)
-                 if c.stereo and (c.right_score or -1.0) >= self.look_back_min_right_ncc
-                 and (not len(used) or np.min(np.hypot(*(used - [c.u, c.v]).T)) > self.gate_px)]
+        cands = [c for c in self._unclaimed(_usable(dets.candidates), dets.index)
+                 if c.stereo and (c.right_score or -1.0) >= self.look_back_min_right_ncc]
         added = []
         found = set()
         for k, j in enumerate(self._associate(cands, pred)):
@@ -536,10 +543,7 @@ class ScrewTracker:
         """
         p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)), np.asarray(points_base, float))
         pred = camera.project(p_cam, distort=True)
-        used = np.array([[o.candidate.u, o.candidate.v] for t in self.tracks for o in t.observations
-                         if o.frame == dets.index]).reshape(-1, 2)
-        cands = [c for c in _usable(dets.candidates)
-                 if not len(used) or np.min(np.hypot(*(used - [c.u, c.v]).T)) > self.gate_px]
+        cands = self._unclaimed(_usable(dets.candidates), dets.index)
         added = []
         for k, j in enumerate(self._associate(cands, pred)):
             if j >= 0:

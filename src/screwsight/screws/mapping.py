@@ -255,6 +255,17 @@ def pass_coverage(poses: dict[int, np.ndarray], stereo_frames: set[int], rig: ob
     return [(float(s[a]), float(s[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 
 
+def _reread(frame: object, left: bool, right: bool) -> tuple | None:
+    """A pass frame's grey images again for a later sweep, ``(left or None, right or None)``.
+
+    None when a file read once already has vanished or broken since: that frame loses only this look.
+    """
+    try:
+        return (to_gray(frame.load_left()) if left else None, to_gray(frame.load_right()) if right else None)
+    except (ScrewsightError, OSError, ValueError):
+        return None
+
+
 def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetector, trk: ScrewTracker) -> None:
     """Search each frame again, last to first, for the screws first detected after it.
 
@@ -270,11 +281,10 @@ def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetect
         targets = trk.look_back_targets(fd.index, rig.left, T)
         if not targets:
             continue
-        try:
-            left = to_gray(f.load_left())
-            right = to_gray(f.load_right()) if has_right else None
-        except (ScrewsightError, OSError, ValueError):
-            continue  # read once already; a file that vanished since loses only this look
+        images = _reread(f, True, has_right)
+        if images is None:
+            continue
+        left, right = images
         again = det.detect(left, rig.left, T, member, right_gray=right, rig=rig,
                            predicted_base=trk.detector_points(targets, rig.left, T), plane_offset_m=plane,
                            index=fd.index)
@@ -293,18 +303,18 @@ def _right_views(used: list, rig: object, member: MemberEstimate, det: ScrewDete
     a left match below its NCC threshold.
     """
     plane = trk.running_plane_offset()
+    T_left_right = invert_transform(rig.T_right_left)
     for f, T, fd, has_right in reversed(used):
         if not has_right:
             continue
-        T_base_right = T @ invert_transform(rig.T_right_left)
+        T_base_right = T @ T_left_right
         targets = trk.right_view_targets(fd.index, rig.right, T_base_right)
         if not targets:
             continue
-        try:
-            right = to_gray(f.load_right())
-        except (ScrewsightError, OSError, ValueError):
-            continue  # read once already; a file that vanished since loses only this look
-        dets = det.detect(right, rig.right, T_base_right, member,
+        images = _reread(f, False, True)
+        if images is None:
+            continue
+        dets = det.detect(images[1], rig.right, T_base_right, member,
                           predicted_base=trk.detector_points(targets, rig.right, T_base_right), plane_offset_m=plane,
                           index=fd.index)
         trk.add_right_views(dets, rig.right, T_base_right, targets)
@@ -339,18 +349,18 @@ def _right_seeds(used: list, rig: object, member: MemberEstimate, det: ScrewDete
     dia = np.full(len(line), head_diameter_m)
     once = line[views_of_points(line, dia, poses, set(), rig)[0] == 1]
     seeds: dict[int, list[tuple[np.ndarray, int, float]]] = {}
+    T_left_right = invert_transform(rig.T_right_left)
     for f, T, fd, has_right in used:
         if not has_right or not len(once):
             continue
         own = views_of_points(once, dia[: len(once)], {fd.index: T}, {fd.index}, rig)
         if not np.any((own[1] > 0) & (own[0] == 0)):
             continue
-        T_base_right = T @ invert_transform(rig.T_right_left)
-        try:
-            right = to_gray(f.load_right())
-        except (ScrewsightError, OSError, ValueError):
+        T_base_right = T @ T_left_right
+        images = _reread(f, False, True)
+        if images is None:
             continue
-        dets = det.detect(right, rig.right, T_base_right, member, plane_offset_m=plane, index=fd.index)
+        dets = det.detect(images[1], rig.right, T_base_right, member, plane_offset_m=plane, index=fd.index)
         for c in dets.candidates:
             d = T_base_right[:3, :3] @ rig.right.backproject(np.array([[c.u, c.v]]), distorted=True)[0]
             c0 = T_base_right[:3, 3]
@@ -376,11 +386,10 @@ def _right_seeds(used: list, rig: object, member: MemberEstimate, det: ScrewDete
             else:
                 pts.append(p)
                 views.append([(k, sc)])
-        try:
-            left = to_gray(f.load_left())
-            right = to_gray(f.load_right()) if has_right else None
-        except (ScrewsightError, OSError, ValueError):
+        images = _reread(f, True, has_right)
+        if images is None:
             continue
+        left, right = images
         P = np.array(pts)
         uv = rig.left.project(transform_points(invert_transform(T), P), distort=True)
         q = backproject_to_plane(rig.left, T, uv, trk.head_origin, n)

@@ -49,11 +49,13 @@ def main(repeats: int = 5) -> dict:
     per_pair = {m: [] for m in methods}
     per_cpu = {m: [] for m in methods}
     parts: dict[str, dict[str, list[float]]] = {m: {} for m in methods}
+    status: dict[str, list[str]] = {m: [] for m in methods}
     for L, R, T, rig in pairs:
         for method in methods:
             locate_member(L, R, rig, T, method=method, horizontal=True)  # warm-up (maps, caches)
         ts = {m: [] for m in methods}
         cs = {m: [] for m in methods}
+        last = {m: "" for m in methods}
         # The two methods alternate repeat by repeat, so that a change of the
         # machine's load hits both alike and their ratio stays meaningful.
         for _ in range(repeats):
@@ -62,19 +64,25 @@ def main(repeats: int = 5) -> dict:
                 r = locate_member(L, R, rig, T, method=method, horizontal=True)
                 ts[method].append((time.perf_counter() - t) * 1e3)
                 cs[method].append((time.process_time() - c) * 1e3)
+                last[method] = r.status
                 for k, v in r.timings_ms.items():
                     parts[method].setdefault(k, []).append(v)
         for method in methods:
             per_pair[method].append(float(np.median(ts[method])))
             per_cpu[method].append(float(np.median(cs[method])))
+            status[method].append(last[method])
     for method in methods:
         res[method] = float(np.median(per_pair[method]))
         res[method + "_cpu"] = float(np.median(per_cpu[method]))
         breakdown = ", ".join(f"{k} {np.median(v):.1f}" for k, v in parts[method].items() if k != "total")
         print(f"locate {method:6s}: median wall {res[method]:6.1f} ms, CPU {res[method + '_cpu']:6.1f} ms per "
               f"640x480 pair on 1 core (max wall over pairs {max(per_pair[method]):.1f} ms; wall parts: {breakdown})")
-        print(f"  per pair (wall / CPU ms): "
-              + ", ".join(f"{w:.1f}/{c:.1f}" for w, c in zip(per_pair[method], per_cpu[method])))
+        print(f"  per pair (wall / CPU ms, status): "
+              + ", ".join(f"{w:.1f}/{c:.1f} {st}" for w, c, st in zip(per_pair[method], per_cpu[method],
+                                                                     status[method])))
+    worst = max(per_cpu["robust"])
+    print(f"robust slowest pair: {worst:.1f} ms CPU ({worst / max(per_cpu['paper']):.2f} of the paper's slowest); "
+          f"every pair <= 50 ms CPU: {'yes' if worst <= 50.0 else 'no'}")
     print(f"robust / paper time ratio: wall {res['robust'] / res['paper']:.2f}, CPU "
           f"{res['robust_cpu'] / res['paper_cpu']:.2f} (target: robust <= 50 ms; CPU time is the figure "
           "that a shared, overloaded machine does not inflate)")

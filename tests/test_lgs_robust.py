@@ -194,3 +194,52 @@ def test_a_strip_flush_with_the_slab_is_not_a_member():
         assert res.status == expect, (z, res.reason)
         if expect == "not_found":
             assert "farther" in res.reason
+
+
+def test_coarse_band_search_is_the_section_by_section_search():
+    """The coarse band search's second pass, all sections in one batch, gives
+    each section's best disparity and ZNCC of the per-section search it
+    replaced (the integers beside the first pass's best, within the range),
+    also where the best is at an end of the range."""
+    import cv2
+
+    from screwsight.lgs.robust import _shifted, _zncc_rows, match_band, sample_image
+
+    rng = np.random.default_rng(3)
+    H, W, d0 = 240, 320, 20.3
+    tex = cv2.GaussianBlur(rng.normal(128, 40, (H, W + 80)).astype(np.float32), (0, 0), 1.5)
+    left = np.ascontiguousarray(tex[:, 40:40 + W])
+    # The right image sees each point d0 px to the left: right(u - d0) = left(u).
+    xs = np.arange(W, dtype=np.float32)[None, :] + 40 + d0
+    right = cv2.remap(tex, np.broadcast_to(xs, (H, W)).astype(np.float32),
+                      np.broadcast_to(np.arange(H, dtype=np.float32)[:, None], (H, W)).astype(np.float32),
+                      cv2.INTER_LINEAR)
+    p = RobustParams()
+    cp, cd = np.array([170.0, 120.0]), np.array([np.cos(0.4), np.sin(0.4)])
+    cn = np.array([-cd[1], cd[0]])
+    for d_range in ((20.0, 40.0), (5.0, 20.5), (12.0, 31.0)):  # best at the low end, the high end, inside
+        bm = match_band(left, right, None, None, cp, cd, (-110.0, 110.0), 6.0, p, d_range, coarse_only=True)
+        r = np.arange(-6.0, 6.0 + 1e-9, 0.5)
+        ds = np.arange(np.floor(d_range[0]), np.ceil(d_range[1]) + 1e-9, 1.0)
+        ds1 = ds[::p.coarse_step_px]
+        nsec = max(1, int(round(220.0 / p.section_px)))
+        edges_s = np.linspace(-110.0, 110.0, nsec + 1)
+        sec_d, sec_z = [], []
+        for a0, a1 in zip(edges_s[:-1], edges_s[1:]):
+            sc = np.arange(a0, a1 + 1e-9, p.coarse_along_px)
+            Pc = (cp + sc[:, None, None] * cd + r[None, :, None] * cn).reshape(-1, 2)
+            Lc = sample_image(left, Pc)
+            z = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None], ds1[:, None])))
+            k = int(np.nanargmax(z))
+            ds2 = ds[(ds >= ds1[k] - 1) & (ds <= ds1[k] + 1)]
+            z2 = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None], ds2[:, None])))
+            k2 = int(np.nanargmax(z2))
+            sec_d.append(ds2[k2])
+            sec_z.append(z2[k2])
+        assert bm.coarse_zncc == pytest.approx(float(np.median(sec_z)), abs=1e-12)
+        good = np.array(sec_z) >= p.min_band_zncc
+        assert good.all()  # a textured plane matches everywhere in range
+        assert bm.coarse_disparity == float(np.median(np.array(sec_d)[good]))
+    # The true disparity, where the range holds it.
+    bm = match_band(left, right, None, None, cp, cd, (-110.0, 110.0), 6.0, p, (12.0, 31.0), coarse_only=True)
+    assert bm.coarse_disparity == 20.0 and bm.coarse_zncc > 0.95

@@ -12,10 +12,14 @@ estimated and the true direction projected on the floor plane (the paper's
 figure), and at the point of the estimated line nearest the viewing ray of
 the image centre, the lateral (horizontal) distance to the true centre line
 and the height difference (signed; the table gives the mean of absolute
-values). A run where a method finds nothing, or another member (lateral
+values). A run where a method finds nothing, another member (lateral
 error over half the joist spacing, or direction more than 20 deg off: a
-carrying channel across the joists), is left out of the error columns; the
-``found`` column counts the runs averaged.
+carrying channel across the joists; ``wrong_member``), or the target's 2D
+line with a 3D line off its face by more than the LGS frame's depth (the
+joist's 19 mm plus the carrying channel's 38 mm it hangs from: a line higher
+than that is in the void or on the slab, not on the member;
+``wrong_height``), is left out of the error columns; the ``found`` column
+counts the runs averaged, ``3D off`` the ``wrong_height`` runs.
 
 Outputs in ``--out``: ``table1.csv`` (one row per run and method),
 ``table1.md`` (the table beside the paper's figures), both written
@@ -33,7 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["add_arguments", "run", "CASES", "PAPER", "run_case", "summarise", "format_markdown"]
+from ..sim.scene import CARRYING_DEPTH_M, JOIST_DEPTH_M
+
+__all__ = ["add_arguments", "run", "CASES", "PAPER", "WRONG_MEMBER_DEG", "WRONG_HEIGHT_M", "capture_run", "classify",
+           "run_case", "summarise", "format_markdown"]
 
 #: Case -> number of runs in the paper.
 CASES = {"A": 25, "B": 20, "C": 10}
@@ -43,6 +50,11 @@ METHODS = ("robust", "paper")
 #: An estimate more than this far off in angle is another member (a carrying
 #: channel across the joists), not an error of the target's direction.
 WRONG_MEMBER_DEG = 20.0
+#: A line whose height at the image centre is off the target's face by more
+#: than the depth of the LGS frame there (the joist, 19 mm, and the carrying
+#: channel above it, 38 mm) is not on the member at all: the void or the slab
+#: above it (or a phantom below), whatever its 2D line.
+WRONG_HEIGHT_M = JOIST_DEPTH_M + CARRYING_DEPTH_M
 CSV_FIELDS = ("case", "run", "scene_seed", "member_id", "method", "status", "angle_deg", "lateral_mm",
               "height_mm", "width_mm", "n_points_3d", "time_ms", "reason")
 
@@ -65,33 +77,68 @@ def _bar(done: int, total: int, t0: float, label: str) -> None:
     sys.stderr.flush()
 
 
+def capture_run(case: str, k: int, seed: int):
+    """The stereo pair of run ``k`` of ``case``: a fresh scene, a teach pose, one capture.
+
+    Returns
+    -------
+    left, right : ndarray, shape (H, W, 3), uint8
+        Raw stereo pair.
+    rig : StereoRig
+    T_base_camera : ndarray, shape (4, 4)
+    member : screwsight.groundtruth.Member
+        The target joist.
+    spacing_m : float
+        The scene's joist spacing.
+    scene_seed, member_id : int
+    """
+    from ..sim.poses import teach_pose
+    from ..sim.scene import generate_scene
+    from ..sim.world import World
+
+    ci = "ABC".index(case)
+    scene_seed = 1000 * (seed + 1) + 100 * ci + k
+    scene = generate_scene(scene_seed)
+    rng = np.random.default_rng([seed, ci, k])
+    T, mid = teach_pose(scene, rng, distance_m=1.0)
+    member = scene.ground_truth.member(mid)
+    world = World(scene, lighting=case, noise_seed=seed)
+    try:
+        cap = world.capture(T)
+        rig = world.rig
+    finally:
+        world.close()
+    spacing = float(scene.params.get("joist_spacing_m", 0.303)) if isinstance(scene.params, dict) else 0.303
+    return cap.left, cap.right, rig, T, member, spacing, scene_seed, mid
+
+
+def classify(errors: dict[str, float], spacing_m: float) -> str:
+    """``ok``, ``wrong_member`` or ``wrong_height`` for the errors of a line found (:func:`member_errors`).
+
+    ``wrong_member``: lateral error over half the joist spacing or the
+    direction more than :data:`WRONG_MEMBER_DEG` off (another member, a
+    carrying channel); ``wrong_height``: the target's 2D line, but the 3D
+    line more than :data:`WRONG_HEIGHT_M` above or below its face.
+    """
+    if errors["lateral_m"] > 0.5 * spacing_m or errors["angle_deg"] > WRONG_MEMBER_DEG:
+        return "wrong_member"
+    if abs(errors["height_m"]) > WRONG_HEIGHT_M:
+        return "wrong_height"
+    return "ok"
+
+
 def run_case(case: str, n_runs: int, seed: int, progress=None) -> list[dict]:
     """Run one lighting case; one dict per run and method (CSV_FIELDS)."""
     import cv2
 
     from ..lgs import locate_member, member_errors
-    from ..sim.poses import teach_pose
-    from ..sim.scene import generate_scene
-    from ..sim.world import World
 
     rows = []
-    ci = "ABC".index(case)
     for k in range(n_runs):
-        scene_seed = 1000 * (seed + 1) + 100 * ci + k
-        scene = generate_scene(scene_seed)
-        rng = np.random.default_rng([seed, ci, k])
-        T, mid = teach_pose(scene, rng, distance_m=1.0)
-        member = scene.ground_truth.member(mid)
-        world = World(scene, lighting=case, noise_seed=seed)
-        try:
-            cap = world.capture(T)
-            rig = world.rig
-        finally:
-            world.close()
-        spacing = float(scene.params.get("joist_spacing_m", 0.303)) if isinstance(scene.params, dict) else 0.303
+        left, right, rig, T, member, spacing, scene_seed, mid = capture_run(case, k, seed)
         for method in METHODS:
             cv2.setNumThreads(1)
-            res = locate_member(cap.left, cap.right, rig, T, method=method, horizontal=True)
+            res = locate_member(left, right, rig, T, method=method, horizontal=True)
             row = {"case": case, "run": k, "scene_seed": scene_seed, "member_id": mid, "method": method,
                    "status": res.status, "angle_deg": "", "lateral_mm": "", "height_mm": "", "width_mm": "",
                    "n_points_3d": res.n_points_3d, "time_ms": round(res.timings_ms.get("total", 0.0), 1),
@@ -99,9 +146,8 @@ def run_case(case: str, n_runs: int, seed: int, progress=None) -> list[dict]:
             if res.ok:
                 e = member_errors(res.member, member, T, horizontal=True)
                 row.update(angle_deg=round(e["angle_deg"], 5), lateral_mm=round(e["lateral_m"] * 1e3, 3),
-                           height_mm=round(e["height_m"] * 1e3, 3), width_mm=round(res.member.width_m * 1e3, 2))
-                if e["lateral_m"] > 0.5 * spacing or e["angle_deg"] > WRONG_MEMBER_DEG:
-                    row["status"] = "wrong_member"
+                           height_mm=round(e["height_m"] * 1e3, 3), width_mm=round(res.member.width_m * 1e3, 2),
+                           status=classify(e, spacing))
             rows.append(row)
         if progress:
             progress(case)
@@ -109,7 +155,7 @@ def run_case(case: str, n_runs: int, seed: int, progress=None) -> list[dict]:
 
 
 def summarise(rows: list[dict]) -> list[dict]:
-    """Per case and method: found, angle AVG / SD / max, lateral and |height| means."""
+    """Per case and method: found, 3D off (``wrong_height``), angle AVG / SD / max, lateral and |height| means."""
     out = []
     for case in CASES:
         for method in METHODS:
@@ -126,6 +172,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                 return float(fn(x)) if len(x) else float("nan")
 
             out.append({"case": case, "method": method, "runs": len(sel), "found": len(ok),
+                        "off_3d": sum(r["status"] == "wrong_height" for r in sel),
                         "angle_avg": f(a, np.mean), "angle_sd": f(a, lambda x: np.std(x, ddof=1) if len(x) > 1 else 0.0),
                         "angle_max": f(a, np.max), "lateral_mean": f(lat, np.mean), "lateral_max": f(lat, np.max),
                         "height_mean_abs": f(np.abs(h), np.mean), "height_mean": f(h, np.mean),
@@ -140,17 +187,20 @@ def format_markdown(summary: list[dict], seed: int, scale: float) -> str:
         "",
         "Angle error with the horizontal constraint (deg), lateral and height error at the image centre (mm).",
         "",
-        "| case | method | found | angle AVG | angle SD | angle max | paper AVG / SD | lateral mean | lateral max "
-        "| \\|height\\| mean | height mean (signed) | median time ms |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| case | method | found | 3D off | angle AVG | angle SD | angle max | paper AVG / SD | lateral mean "
+        "| lateral max | \\|height\\| mean | height mean (signed) | median time ms |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in summary:
         lines.append(
-            f"| {s['case']} | {s['method']} | {s['found']}/{s['runs']} | {s['angle_avg']:.3f} | {s['angle_sd']:.3f} "
+            f"| {s['case']} | {s['method']} | {s['found']}/{s['runs']} | {s['off_3d']} | {s['angle_avg']:.3f} "
+            f"| {s['angle_sd']:.3f} "
             f"| {s['angle_max']:.3f} | {s['paper_avg']:.1f} / {s['paper_sd']:.1f} | {s['lateral_mean']:.2f} "
             f"| {s['lateral_max']:.2f} | {s['height_mean_abs']:.2f} | {s['height_mean']:+.2f} | {s['time_median']:.0f} |")
-    lines += ["", "Errors average over the runs where the method found the target member (not another one: lateral "
-              "error under half the joist spacing and direction within 20 deg); `found` counts them."]
+    lines += ["", "Errors average over the runs where the method found the target member: lateral error under half "
+              "the joist spacing, direction within 20 deg (else another member) and height within "
+              f"{WRONG_HEIGHT_M * 1e3:.0f} mm, the LGS frame's depth (else the void or the slab above it); `found` "
+              "counts them, `3D off` the runs whose 2D line was the target's but whose 3D line was not on it."]
     return "\n".join(lines) + "\n"
 
 

@@ -25,7 +25,7 @@ from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
 from .robust import (RobustParams, _gradients, _sobel, find_edges, find_pairs, find_partner_pairs, match_band,
-                     refine_edge)
+                     refine_edge, refine_edges)
 
 __all__ = [
     "MemberEstimate",
@@ -299,10 +299,35 @@ def _locate_paper(gl, gr, geom, horizontal, expected_width_m, timings, params: P
     )
 
 
+#: The coarse band search looks for a face of ``width_px`` px at disparities from
+#: ``BAND_PRIOR[0] * B * width_px / widest`` to ``BAND_PRIOR[1] * B * width_px /
+#: narrowest``: a face seen square on is at exactly ``B * width_px / width``;
+#: foreshortening only narrows it in px (a larger disparity), and 0.8 leaves
+#: room below for edges measured outside the face (a bend's outline).
+BAND_PRIOR = (0.8, 1.6)
+
+
+def _measurable_width_px(geom: _Geometry, widths: tuple[float, ...]) -> float:
+    """Widest band (px) whose disparity prior reaches into the stereo range.
+
+    The coarse search starts at ``BAND_PRIOR[0] * B * width_px / max(widths)``;
+    beyond this width that start is past the largest disparity searched (the
+    nearest depth of ``DEPTH_RANGE_M``), so no such band can ever match: a
+    pair that wide is not measured, and the partner search does not look
+    for one.
+    """
+    return geom.f / DEPTH_RANGE_M[0] * max(widths) / BAND_PRIOR[0]
+
+
 def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustParams):
     t = time.perf_counter()
     H, W = gl.shape
     import cv2
+
+    # No pair wider than the stereo range can measure (see _measurable_width_px):
+    # not paired, not searched for, and their edges not refined.
+    params = RobustParams(**{**params.__dict__, "width_px_range": (
+        params.width_px_range[0], min(params.width_px_range[1], _measurable_width_px(geom, widths)))})
 
     gl32, gr32 = gl.astype(np.float32), gr.astype(np.float32)
     fl, gxl, gyl = _gradients(gl32, params.blur_sigma_px)
@@ -357,6 +382,8 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     t = time.perf_counter()
     verified: list[dict] = []
     rejected: list[str] = []
+    surfaces_z: list[float] = []  # heights (base z, m) of the bands measured as one surface
+    refined_pair: dict[int, tuple] = {}  # id(pair) -> its two edges refined in a batch
     best_dist = np.inf
     # The None marks where tier 2 joins the queue (found only when needed).
     queue = [(0, p) for p in clean] + [(1, p) for p in rest] + [(2, None)]
@@ -368,6 +395,13 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             if partners is None:
                 partners = find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
             queue.extend((2, p) for p in partners)
+            # Their edges' second refinement (below) in one batch: the
+            # candidates are tried nearest first, so these are the ones that
+            # can be (a failing view tries them all).
+            first = partners[:params.max_candidates]
+            both = [e for p in first for e in (p.a, p.b)]
+            done = refine_edges(both, gxl, gyl, params, [_overlap_on(e, p) for p in first for e in (p.a, p.b)])
+            refined_pair = {id(p): (done[2 * i], done[2 * i + 1]) for i, p in enumerate(first)}
             continue
         if tried[tier] >= params.max_candidates:
             continue
@@ -380,8 +414,11 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             break  # a clean pair was verified: no need for the rest
         tried[tier] += 1
         # Second, full-density refinement of the two edges over the pair's overlap.
-        a = refine_edge(rp.a, gxl, gyl, params, _overlap_on(rp.a, rp))
-        b = refine_edge(rp.b, gxl, gyl, params, _overlap_on(rp.b, rp))
+        if id(rp) in refined_pair:
+            a, b = refined_pair[id(rp)]
+        else:
+            a = refine_edge(rp.a, gxl, gyl, params, _overlap_on(rp.a, rp))
+            b = refine_edge(rp.b, gxl, gyl, params, _overlap_on(rp.b, rp))
         if a is None or b is None:
             rejected.append("edge refinement failed")
             continue
@@ -397,8 +434,8 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         # what disparity. Prior from the width: d = B * width_px / W for a face
         # seen square on; foreshortening only narrows it (lower bound 0.8).
         half = 0.5 * rp.width_px + 1.5
-        d_lo = max(prm.min_disparity_px, 0.8 * geom.B * rp.width_px / max(widths))
-        d_hi = min(prm.max_disparity_px, 1.6 * geom.B * rp.width_px / min(widths))
+        d_lo = max(prm.min_disparity_px, BAND_PRIOR[0] * geom.B * rp.width_px / max(widths))
+        d_hi = min(prm.max_disparity_px, BAND_PRIOR[1] * geom.B * rp.width_px / min(widths))
         excl = params.screw_strip_frac * rp.width_px
         bm = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm, (d_lo, d_hi), excl,
                         coarse_only=True)
@@ -452,18 +489,6 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if inl.sum() < params.min_inlier_frac * len(P):
             rejected.append(f"only {int(inl.sum())} of {len(P)} face points on one line")
             continue
-        Pm = P[inl].mean(axis=0)
-        Pm = q + ((Pm - q) @ v) * v
-        na = geom.line_plane(a.endpoints())
-        nb = geom.line_plane(b.endpoints())
-        w_m = _face_width(geom, Pm, v, na, nb)
-        # Single faces within width_tol, double ones within double_width_tol
-        # (a C-38 carrying channel, 38-42 mm measured, is neither).
-        tol = [params.width_tol] + [params.double_width_tol] * (len(widths) - 1)
-        rel = [abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]
-        if not np.isfinite(w_m) or min(rel) > 0:
-            rejected.append(f"face width {w_m * 1e3:.1f} mm is not a member's")
-            continue
         # The width prior kept the coarse search off the depths a face this
         # wide in px cannot be at. A band that matches BETTER farther away
         # (a shadow or a mark on the slab, whose true depth makes it far
@@ -476,6 +501,23 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                                 f"{far.coarse_zncc:.2f} at {far.coarse_disparity:.0f} px, {bm.coarse_zncc:.2f} "
                                 f"at {bm.coarse_disparity:.0f} px)")
                 continue
+        # What passed so far is a surface measured at this height, member or
+        # not (a joist's face paired at a wrong width, the slab beside a
+        # shadow): the member hangs lowest, so no candidate far above it is
+        # the member (see the end).
+        surfaces_z.append(float(q[2]))
+        Pm = P[inl].mean(axis=0)
+        Pm = q + ((Pm - q) @ v) * v
+        na = geom.line_plane(a.endpoints())
+        nb = geom.line_plane(b.endpoints())
+        w_m = _face_width(geom, Pm, v, na, nb)
+        # Single faces within width_tol, double ones within double_width_tol
+        # (a C-38 carrying channel, 38-42 mm measured, is neither).
+        tol = [params.width_tol] + [params.double_width_tol] * (len(widths) - 1)
+        rel = [abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]
+        if not np.isfinite(w_m) or min(rel) > 0:
+            rejected.append(f"face width {w_m * 1e3:.1f} mm is not a member's")
+            continue
         # A member hangs below what is beside it (its own sides, the channels,
         # the slab): beside at least one of its edges the view goes farther.
         # A shadow or a mark on the slab has the slab on both sides.
@@ -503,11 +545,21 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         why = "; ".join(sorted(set(rejected))) or "no candidate near the centre"
         return _not_found(f"no member-like candidate passed the stereo checks ({why})", "robust", horizontal,
                           timings, lines=lines)
-    # The LGS hangs below the slab: of member-like candidates near the centre,
-    # one clearly above another (shadows and marks on the slab, carrying
-    # channels above the joists) is not the member the camera looks at.
-    lowest = min(c["q"][2] for c in verified)
+    # The LGS is the lowest thing of the ceiling (the boards are gone; the
+    # channels, ducts and the slab are above the joists' faces): a
+    # member-like candidate clearly above a surface measured near the centre
+    # (another candidate, or a band that failed only the width or the relief
+    # test: a joist's face paired with a wrong edge) is a shadow, a mark or
+    # a band on the slab, or a carrying channel, not the member the camera
+    # looks at.
+    lowest = min(surfaces_z)
+    above = [c for c in verified if c["q"][2] - lowest >= params.above_margin_m]
     verified = [c for c in verified if c["q"][2] - lowest < params.above_margin_m]
+    if not verified:
+        return _not_found(
+            f"the member-like candidates are {min(c['q'][2] for c in above) - lowest:.2f} m or more above a "
+            f"surface measured near the image centre (a band on the slab or a channel, not the member)",
+            "robust", horizontal, timings, lines=lines)
     verified.sort(key=lambda c: c["dist"])
     best = verified[0]
     # One member measured through two pairs of edges: the pair with the

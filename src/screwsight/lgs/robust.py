@@ -128,6 +128,10 @@ class RobustParams:
         shorter one.
     width_px_range : (float, float)
         Edge distance of a face in px: 4 px (25 mm at 3 m) to 180 px (50 mm at 0.14 m).
+        The locator lowers the upper end to the widest band its stereo range
+        can measure (``locate._measurable_width_px``: 114 px for the
+        Bumblebee2 rig and the 0.25 m nearest depth); a pair wider than that
+        can never match, and used to take one of the six tries.
     sample_step_px : float
         Spacing of subpixel edge samples along an edge.
     search_px : float
@@ -219,9 +223,14 @@ class RobustParams:
     max_candidates : int
         Pairs nearest the image centre that are measured in stereo: 6.
     above_margin_m : float
-        A candidate more than 30 mm above the lowest member-like candidate
-        is dropped: shadows and marks on the slab, and the carrying channels
-        the joists hang from, are above the joists' faces.
+        A candidate more than 30 mm above the lowest surface measured near
+        the centre is dropped: shadows and marks on the slab, and the
+        carrying channels the joists hang from, are above the joists' faces.
+        The surfaces are the member-like candidates and every band that
+        failed only the width or the relief test (a joist's face paired with
+        a wrong edge is still a joist's face: in Table 1, seed 1, case B run
+        11, such a face 0.6 m below was all that told a band on the slab from
+        a double joist).
     chunk_search_px : float
         Each chunk's integer disparity is searched within +-4 px of the line
         fitted to the sections' disparities.
@@ -1073,28 +1082,42 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         z_all = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds1[None, :, None])))
     else:
         z_all = None
-    for i, sc in enumerate(secs):
-        if z_all is not None:
-            Pc, Lc, z = Pc_all[i], Lc_all[i], z_all[i]
-        else:
-            Pc = (centre_p + sc[:, None, None] * centre_d + r[None, :, None] * cn).reshape(-1, 2)
-            Lc = sample_image(left, Pc)
-            Q = _shifted(Pc[None, :, :], ds1[:, None])
-            z = _zncc_rows(Lc, sample_image(right, Q))
-        if np.any(np.isfinite(z)) and step > 1:
-            k = int(np.nanargmax(z))
-            ds2 = ds[(ds >= ds1[k] - step + 1) & (ds <= ds1[k] + step - 1)]
-            Q = _shifted(Pc[None, :, :], ds2[:, None])
-            z, dsk = _zncc_rows(Lc, sample_image(right, Q)), ds2
-        else:
-            dsk = ds1
-        if np.any(np.isfinite(z)):
-            k = int(np.nanargmax(z))
-            sec_d.append(float(dsk[k]))
-            sec_z.append(float(z[k]))
-        else:
-            sec_d.append(np.nan)
-            sec_z.append(np.nan)
+    if z_all is not None and step > 1:
+        # The second pass of all sections at once too: the integers beside
+        # each section's best (clipped to the range: a repeated disparity at
+        # its ends gives the same sample and leaves the first best first).
+        fin1 = np.isfinite(z_all).any(axis=1)
+        c1 = ds1[np.argmax(np.where(np.isnan(z_all), -np.inf, z_all), axis=1)]
+        ds2 = np.clip(c1[:, None] + np.arange(1 - step, step)[None, :], ds[0], ds[-1])
+        z2 = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds2[:, :, None])))
+        k2 = np.argmax(np.where(np.isnan(z2), -np.inf, z2), axis=1)
+        hit = fin1 & np.isfinite(z2).any(axis=1)
+        rows = np.arange(nsec)
+        sec_d = list(np.where(hit, ds2[rows, k2], np.nan))
+        sec_z = list(np.where(hit, z2[rows, k2], np.nan))
+    else:
+        for i, sc in enumerate(secs):
+            if z_all is not None:
+                Pc, Lc, z = Pc_all[i], Lc_all[i], z_all[i]
+            else:
+                Pc = (centre_p + sc[:, None, None] * centre_d + r[None, :, None] * cn).reshape(-1, 2)
+                Lc = sample_image(left, Pc)
+                Q = _shifted(Pc[None, :, :], ds1[:, None])
+                z = _zncc_rows(Lc, sample_image(right, Q))
+            if np.any(np.isfinite(z)) and step > 1:
+                k = int(np.nanargmax(z))
+                ds2 = ds[(ds >= ds1[k] - step + 1) & (ds <= ds1[k] + step - 1)]
+                Q = _shifted(Pc[None, :, :], ds2[:, None])
+                z, dsk = _zncc_rows(Lc, sample_image(right, Q)), ds2
+            else:
+                dsk = ds1
+            if np.any(np.isfinite(z)):
+                k = int(np.nanargmax(z))
+                sec_d.append(float(dsk[k]))
+                sec_z.append(float(z[k]))
+            else:
+                sec_d.append(np.nan)
+                sec_z.append(np.nan)
     sec_d, sec_z = np.array(sec_d), np.array(sec_z)
     if not np.any(np.isfinite(sec_z)):
         return empty
@@ -1165,7 +1188,6 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     hit = np.isfinite(Zk).any(axis=1) & (zbest >= params.min_zncc)
     d_int[hit] = shifts[np.flatnonzero(hit), kbest[hit]]
     d = np.where(np.isfinite(d_int), d_int, pred)
-    sigma = np.full(nchunk, np.inf)
     zncc = np.full(nchunk, np.nan)
     good = np.zeros(nchunk, dtype=bool)
     for _ in range(5):
@@ -1189,13 +1211,14 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         den = np.where(good, a, 1.0)
         delta = np.clip(np.where(good, x[:, 2] / den, 0.0), -1.0, 1.0)
         d = d + delta
-        res = y - (A @ x[:, :, None])[..., 0]
-        var = (np.where(ok, res, 0) ** 2).sum(1) / np.maximum(n - 3, 1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            Ninv = np.linalg.inv(np.where(good[:, None, None], N, np.eye(3)))
-            sigma = np.where(good, np.sqrt(var * np.abs(Ninv[:, 2, 2])) / den, np.inf)
         if np.all(np.abs(delta[good]) < 0.01):
             break
+    # The standard error from the last step's residual and normal equations.
+    res = y - (A @ x[:, :, None])[..., 0]
+    var = (np.where(ok, res, 0) ** 2).sum(1) / np.maximum(n - 3, 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        Ninv = np.linalg.inv(np.where(good[:, None, None], N, np.eye(3)))
+        sigma = np.where(good, np.sqrt(var * np.abs(Ninv[:, 2, 2])) / den, np.inf)
     # Aperture term: a row offset dv between the rectified images (calibration
     # error) moves the disparity of the chunk by dv * sum(Rx Ry) / sum(Rx^2):
     # cot(t) for an edge at angle t to the rows, about 0 for a screw head.
@@ -1264,21 +1287,37 @@ def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_ra
     return _refined_partners([(edge, _partner_seeds(edge, gx, gy, offset_range_px, params))], gx, gy, params)[0]
 
 
-def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_px: tuple[float, float],
-                   params: RobustParams) -> list[tuple[float, Callable[[], EdgeLine]]]:
-    """The seeds of :func:`find_partner_edges`, unrefined: (side, a function that makes the seed), each side
-    nearest ``edge`` first (most are never refined: the seed's contrast is measured only when it is)."""
+def _partner_grid(edge: EdgeLine, offset_range_px: tuple[float, float], params: RobustParams):
+    """Offsets ``r`` (px, along ``edge.n``), positions ``s`` (px, along ``edge.d``) and their points
+    (len(s), len(r), 2), float32, where :func:`_partner_seeds` samples; None when too few."""
     lo, hi = offset_range_px
     step_r = 1.0
     r = np.arange(np.floor(lo), np.ceil(hi) + 1e-9, step_r)
     r = r[np.abs(r) >= params.width_px_range[0]]
     s = np.arange(edge.s0, edge.s1 + 1e-9, params.seed_step_px)
     if len(r) < 3 or len(s) < 10:
-        return []
-    P = _grid_points((edge.p + s[:, None] * edge.d)[:, None, :], r[None, :, None] * edge.n)
+        return None
+    return r, s, _grid_points((edge.p + s[:, None] * edge.d)[:, None, :], r[None, :, None] * edge.n)
+
+
+def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_px: tuple[float, float],
+                   params: RobustParams, sampled=None) -> list[tuple[float, Callable[[], EdgeLine]]]:
+    """The seeds of :func:`find_partner_edges`, unrefined: (side, a function that makes the seed), each side
+    nearest ``edge`` first (most are never refined: the seed's contrast is measured only when it is).
+
+    ``sampled``: ``(r, s, Gx, Gy)``, the grid of :func:`_partner_grid` and ``gx``, ``gy`` at its points,
+    when already sampled (the partner search samples every edge's grid at once)."""
+    if sampled is None:
+        grid = _partner_grid(edge, offset_range_px, params)
+        if grid is None:
+            return []
+        r, s, P = grid
+        Gx, Gy = sample_image(gx, P), sample_image(gy, P)
+    else:
+        r, s, Gx, Gy = sampled
     # The partner's own normal is -edge.n (the face lies between the two,
     # brighter or darker than both sides).
-    h = -(sample_image(gx, P) * edge.n[0] + sample_image(gy, P) * edge.n[1])
+    h = -(Gx * edge.n[0] + Gy * edge.n[1])
     h = np.where(np.isfinite(h), h, -np.inf)
     # A sample supports an offset where it is the row's local maximum within
     # +-1 px and an edge (``min_contrast``); offsets within 1 px of each
@@ -1393,7 +1432,7 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
 
     # Every near edge's partner seeds first, then refined in a few batches
     # (one refinement per seed was most of this search's time).
-    searched = []
+    grids = []
     for e in edges:
         t = float(np.clip(e.along(centre[None])[0], e.s0, e.s1))
         if np.linalg.norm(e.p + t * e.d - centre) > max_dist_px + 0.5 * wmax:
@@ -1402,18 +1441,40 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
         lo, hi = max(-wmax, 2.0 * (c0 - max_dist_px)), min(wmax, 2.0 * (c0 + max_dist_px))
         if hi <= lo:
             continue
-        searched.append((e, _partner_seeds(e, gx, gy, (lo, hi), params)))
-    for (e, _), partners in zip(searched, _refined_partners(searched, gx, gy, params)):
-        if not partners:
+        grids.append((e, (lo, hi), _partner_grid(e, (lo, hi), params)))
+    # Every edge's profile points sampled in one pass (the same samples).
+    pts = [g[2].reshape(-1, 2) for *_, g in grids if g is not None]
+    GX = np.split(sample_image(gx, np.concatenate(pts)), np.cumsum([len(q) for q in pts])[:-1]) if pts else []
+    GY = np.split(sample_image(gy, np.concatenate(pts)), np.cumsum([len(q) for q in pts])[:-1]) if pts else []
+    searched, k = [], 0
+    for e, rng, g in grids:
+        if g is None:
+            searched.append((e, []))
             continue
+        r, s_, P = g
+        sampled = (r, s_, GX[k].reshape(P.shape[:2]), GY[k].reshape(P.shape[:2]))
+        searched.append((e, _partner_seeds(e, gx, gy, rng, params, sampled)))
+        k += 1
+    # Only an edge inside a pair's band can fail the "nothing between" test
+    # (its centre line and width depend on the two edges alone), so the pairs
+    # of each edge and its partners first without it (one call for all edges
+    # and partners: [e1, its partners, e2, its partners, ...], each edge first,
+    # so its pairs come out in the order of one call per edge), then with the
+    # edges inside their band.
+    group: list[EdgeLine] = []
+    with_partners: list[EdgeLine] = []
+    owner: dict[int, int] = {}  # id(partner) -> id(the edge it was searched for)
+    for (e, _), partners in zip(searched, _refined_partners(searched, gx, gy, params)):
+        if partners:
+            group += [e] + partners
+            with_partners.append(e)
+            owner.update((id(u), id(e)) for u in partners)
+    pairs0 = find_pairs(group, params, between_test=False)
+    for e in with_partners:
         par = [u for u in edges if u is not e and abs(u.d @ e.d) >= cos_tol]
-        # Only an edge inside a pair's band can fail the "nothing between"
-        # test (its centre line and width depend on the two edges alone), so
-        # the pairs of ``e`` and each partner first without it (one call for
-        # all partners), then with the edges inside their band.
-        for p0 in find_pairs([e] + partners, params, between_test=False):
-            if p0.a is not e:
-                continue  # two partners
+        for p0 in pairs0:
+            if p0.a is not e or owner.get(id(p0.b)) != id(e):
+                continue  # two partners, or edges searched apart
             pe = p0.b
             cn = np.array([-p0.centre_d[1], p0.centre_d[0]])
             between = [u for u in par if abs((u.p - p0.centre_p) @ cn) < 0.5 * p0.width_px - 1.5]
@@ -1463,7 +1524,12 @@ def _mask_heads(Lf: np.ndarray, head_radius_px: float, params: RobustParams) -> 
     fin = np.isfinite(Lf)
     if fin.sum() <= 20 or len(Lf) < 3:
         return Lf
-    fill = np.array([_median(c[np.isfinite(c)]) if np.isfinite(c).any() else 0.0 for c in Lf.T])
+    # Each column's median of its finite values (0 where none): NaNs sort last.
+    nf = fin.sum(axis=0)
+    srt = np.sort(Lf, axis=0)
+    cols = np.arange(Lf.shape[1])
+    lo_, hi_ = np.maximum(nf - 1, 0) // 2, np.maximum(nf, 1) // 2
+    fill = np.where(nf > 0, (srt[lo_, cols] + srt[np.minimum(hi_, len(Lf) - 1), cols]) / 2.0, 0.0)
     win = 4 * int(np.ceil(head_radius_px + 1.0)) + 1
     dev = Lf - _running_median(np.where(fin, Lf, fill[None, :]), win)
     vals = dev[np.isfinite(dev)]

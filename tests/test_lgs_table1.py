@@ -1,0 +1,82 @@
+"""Never a made-up line: Table 1's "found" includes the height, and the locator
+refuses a member-like band high above a surface it measured near the centre."""
+
+import numpy as np
+import pytest
+
+from screwsight.evaluate.table1 import (WRONG_HEIGHT_M, capture_run, classify, format_markdown, summarise)
+from screwsight.lgs import locate_member, member_errors
+from screwsight.sim.scene import CARRYING_DEPTH_M, JOIST_DEPTH_M
+
+
+def test_a_line_off_the_lgs_frame_is_not_found_in_table1():
+    # The frame's depth at a joist: the joist and the carrying channel above it.
+    assert WRONG_HEIGHT_M == pytest.approx(JOIST_DEPTH_M + CARRYING_DEPTH_M)
+    spacing = 0.303
+    # Seed 1, case B, run 11 before the locator's fix: a band on the slab,
+    # 141 mm beside the target (under half the spacing) and 607 mm above it.
+    assert classify({"angle_deg": 0.033, "lateral_m": 0.141, "height_m": 0.607}, spacing) == "wrong_height"
+    assert classify({"angle_deg": 0.3, "lateral_m": 0.02, "height_m": -0.060}, spacing) == "wrong_height"
+    assert classify({"angle_deg": 0.3, "lateral_m": 0.02, "height_m": 0.055}, spacing) == "ok"
+    assert classify({"angle_deg": 0.3, "lateral_m": 0.16, "height_m": 0.0}, spacing) == "wrong_member"
+    assert classify({"angle_deg": 25.0, "lateral_m": 0.0, "height_m": 0.0}, spacing) == "wrong_member"
+
+
+def test_table1_summary_counts_3d_off_runs_apart_and_averages_only_the_found():
+    def row(status, h):
+        return {"case": "B", "method": "paper", "status": status, "angle_deg": 1.0 if status == "ok" else 0.5,
+                "lateral_mm": 2.0, "height_mm": h, "time_ms": 90.0}
+
+    rows = [row("ok", 10.0), row("ok", -30.0), row("wrong_height", 400.0), row("not_found", "")]
+    rows[-1].update(angle_deg="", lateral_mm="")
+    (s,) = summarise(rows)
+    assert (s["runs"], s["found"], s["off_3d"]) == (4, 2, 1)
+    assert s["height_mean_abs"] == pytest.approx(20.0) and s["angle_avg"] == pytest.approx(1.0)
+    md = format_markdown([s], 0, 1.0)
+    assert "| found | 3D off |" in md and "| B | paper | 2/4 | 1 |" in md
+    assert f"{WRONG_HEIGHT_M * 1e3:.0f} mm" in md
+
+
+@pytest.mark.slow
+def test_a_band_on_the_slab_above_a_measured_joist_face_is_refused():
+    """Seed 1, case B, run 11: the only member-like candidate is a band on the
+    slab 0.6 m above the joists (a "double joist" of 45 mm by its depth, with
+    something farther on one side); the target joist's face was measured at
+    its true height but paired at a wrong width (17 mm). The locator says
+    not_found instead of the slab line. Run 8 of the same case has a false
+    in-range match 0.1 m BELOW the joists (it matches better farther away):
+    that is no surface, and the joist is still found."""
+    for k, expect in ((11, "not_found"), (8, "ok")):
+        left, right, rig, T, member, spacing, *_ = capture_run("B", k, seed=1)
+        res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+        assert res.status == expect, (k, res.reason)
+        if expect == "not_found":
+            assert "above a surface measured near the image centre" in res.reason
+            # The slab is 0.3-0.8 m above the joists in these scenes.
+            gap = float(res.reason.split("candidates are ")[1].split(" m")[0])
+            assert 0.3 <= gap <= 0.8
+        else:
+            e = member_errors(res.member, member, T, horizontal=True)
+            assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+
+
+@pytest.mark.slow
+def test_pairs_too_wide_to_measure_do_not_take_the_tries():
+    """Seed 1, case C, run 9: the joist is the sixth pair of the partner
+    search; before it two pairs 90-120 px wide (a 50 mm face would have to
+    be nearer than the 0.25 m the stereo search covers) took two of the six
+    tries and the run was not found. Not paired at all now, the joist is
+    found, on the target."""
+    from screwsight.lgs.locate import DEPTH_RANGE_M, BAND_PRIOR, _Geometry, _measurable_width_px
+
+    left, right, rig, T, member, spacing, *_ = capture_run("C", 9, seed=1)
+    w_max = _measurable_width_px(_Geometry(rig, T), (0.025, 0.05))
+    # The coarse band search starts at BAND_PRIOR[0] * B * w / 0.05: past the
+    # largest disparity searched (the nearest depth) beyond w_max.
+    d_max = rig.f_rect_px * rig.baseline_m / DEPTH_RANGE_M[0]
+    assert BAND_PRIOR[0] * rig.baseline_m * w_max / 0.05 == pytest.approx(d_max)
+    assert 100.0 < w_max < 120.0
+    res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e

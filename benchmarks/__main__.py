@@ -7,9 +7,17 @@ ratios: the machine is shared and timings alone are noise.
 from __future__ import annotations
 
 import importlib
+import os
 import pkgutil
 import sys
 from pathlib import Path
+
+# One core, one thread: BLAS sizes its thread pool to the machine, not to the
+# CPU a benchmark is pinned to, and its threads then take turns on that one
+# core (the detector's products: 3.6 -> 2.9 ms per frame on the simulator's
+# passes). Set before any benchmark imports numpy; a value already set wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def main(argv: list[str]) -> int:

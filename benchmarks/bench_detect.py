@@ -8,8 +8,10 @@ matching + Eq. 1 + limited area). Images: the synthetic ray-cast pass of the
 tests (a 25 mm member 0.3 m above the camera, heads every 55 mm), so the
 figures do not depend on the simulator being installed.
 
-The process is pinned to one CPU (every thread of OpenCV and BLAS shares it)
-and OpenCV runs one thread. The methods are timed in rounds, each method over
+The process is pinned to one CPU, OpenCV runs one thread and BLAS one
+(``benchmarks/__main__.py``: a one-core machine's BLAS has one thread; one
+pinned to a CPU of a bigger machine keeps a pool sized to the machine, whose
+threads then take turns on that CPU). The methods are timed in rounds, each method over
 every frame of the pass in each round, so that the machine's load changes hit
 all of them alike; the figures are medians over frames and rounds.
 
@@ -25,6 +27,18 @@ flown along the member line; a second row gives the line a locator-like
 error (0.03 deg in yaw, 0.5 mm aside), so that the camera drifts across it
 along the pass as in the experiments (which fly under the true member), and
 the maps are remade when the view has moved more than the reuse tolerance.
+
+A last row times ours as ``screwsight run`` calls it (:func:`map_pass`: a
+fresh detector and tracker per pass, predicted seeds and the running head
+plane from the tracker) on the pass as the PA-10 flies it: each waypoint
+through the arm's IK, plus the closed loop's servo error (1e-4 rad per
+joint), so that the camera is a fraction of a millimetre and milliradian off
+the straight pass and the maps are reused only within the tolerance. Its
+frames have more seeds (the predictions) and candidates than the straight
+pass's, and their positions need the Gauss-Newton step of
+:meth:`StripWarp.locate`; it is the figure to read for the experiments'
+passes. Beside it, the whole pass's time per frame, with the fusion and
+its look-back and right-image sweeps.
 """
 
 from __future__ import annotations
@@ -52,6 +66,38 @@ def _pass(rig, m_true, n: int):
         L = render_member_view(rig.left, T, m_true, screws, seed=2 * k + 1)
         Rr = render_member_view(rig.right, T @ invert_transform(rig.T_right_left), m_true, screws, seed=2 * k + 2)
         frames.append((T, L, Rr))
+    return frames
+
+
+def _flown_pass(rig, m_true, n: int, servo_error_rad: float = 1e-4, seed: int = 0):
+    """The pass as the closed loop flies it: the PA-10's IK of each waypoint, plus its servo error.
+
+    Each waypoint's joints are the planned ones plus N(0, ``servo_error_rad``)
+    per joint (the model of :func:`screwsight.pipeline.run_closed_loop`),
+    and the image is taken at their forward kinematics: the camera is off the
+    straight pass by up to ~0.25 mm and a fraction of a milliradian, so the
+    strip maps are reused only where the reuse tolerance allows.
+    """
+    from screwsight.evaluate._screwpass import SimFrame
+    from screwsight.planning import PA10Arm
+    from screwsight.screws.synthetic import SyntheticScrew, render_member_view, screw_positions_along
+    from screwsight.transforms import invert_transform, look_at_rotation, make_transform
+
+    arm = PA10Arm()
+    rng = np.random.default_rng(seed)
+    screws = [SyntheticScrew(p, cross_angle_rad=0.4 * i, dark=(i % 5 == 3)) for i, p in
+              enumerate(screw_positions_along(m_true, np.arange(-0.55, 0.56, 0.055)))]
+    R = look_at_rotation(np.array([0, 0, 1.0]), np.array([1.0, 0, 0]))
+    frames, q = [], None
+    for k, s in enumerate(np.linspace(-0.3, 0.3, n)):
+        r = arm.ik(make_transform(R, np.array([s, 0.002, 1.2])), q_seed=q)
+        if not r.ok:
+            raise RuntimeError(f"bench_detect: the PA-10 cannot reach waypoint {k} of the benchmark pass")
+        q = r.q
+        T = arm.fk(arm.clip(q + rng.normal(0.0, servo_error_rad, 7)))
+        L = render_member_view(rig.left, T, m_true, screws, seed=2 * k + 1)
+        Rr = render_member_view(rig.right, T @ invert_transform(rig.T_right_left), m_true, screws, seed=2 * k + 2)
+        frames.append(SimFrame(k, T, L, Rr))
     return frames
 
 
@@ -93,6 +139,24 @@ def main() -> None:
         "skimage match_template": lambda f: match_template(f[1].astype(np.float32), tpl),
         "paper's detector": lambda f: detect_paper(f[1], rig.left, f[0], m_true),
     }
+    from screwsight.screws.mapping import map_pass
+
+    flown = _flown_pass(rig, m_true, N_FRAMES)
+    flown_frame_s: list[float] = []
+    flown_pass_s: list[float] = []
+    flown_maps: list[int] = []
+
+    def flown_round() -> None:
+        # As `screwsight run` detects: a fresh detector and tracker per pass
+        # (its maps made on the first frame), predicted seeds and the running
+        # head plane from the tracker, then the look-back and right-image sweeps.
+        d = ScrewDetector()
+        t0 = time.perf_counter()
+        res = map_pass(flown, rig, m_true, detector=d)
+        flown_pass_s.append(time.perf_counter() - t0)
+        flown_frame_s.extend(fd.seconds for fd in res.frames)
+        flown_maps.append(d.maps_made)
+
     setup, stages = [], []
     times: dict[str, list[float]] = {k: [] for k in methods}
     for f in frames:  # warm-up: every detector has its pass maps
@@ -107,6 +171,7 @@ def main() -> None:
                 times[name].append(time.perf_counter() - t0)
                 if name == "ours, left + right check":
                     stages.append(dict(det.last_stages))
+        flown_round()
     remade, remade_drift = det.maps_made - maps_before, det_drift.maps_made - drift_before
     # Set-up: the first frame of a fresh detector (it makes the left and right maps), warm process.
     for _ in range(ROUNDS):
@@ -131,6 +196,12 @@ def main() -> None:
           f"frame over the {N_FRAMES}-frame pass; maps made in the {ROUNDS * N_FRAMES} timed frames: {remade} along "
           f"the line, {remade_drift} with the line 0.03 deg off (the camera drifts 0.3 mm across it; new maps "
           f"past {det.reuse_tol_px} px, included in that row)")
+    fl = np.array(flown_frame_s) * 1e3
+    print(f"  ours as `screwsight run` calls it, on the pass as the PA-10 flies it (servo error 1e-4 rad per joint):"
+          f" per frame median {np.median(fl):.2f} (p10 {np.percentile(fl, 10):.2f}, p90 {np.percentile(fl, 90):.2f},"
+          f" mean {fl.mean():.2f}) ms, {ref / np.median(fl):.2f}x the speed of full-frame cv2; maps made"
+          f" {np.median(flown_maps):.0f} per {N_FRAMES}-frame pass (left and right); the whole pass with its"
+          f" look-back and right-image sweeps {np.median(flown_pass_s) * 1e3 / N_FRAMES:.2f} ms per frame")
     keys = list(stages[0].keys())
     print("  ours, median per stage: " + ", ".join(
         f"{k} {np.median([s.get(k, 0.0) for s in stages]) * 1e3:.3f}" for k in keys) + " ms")

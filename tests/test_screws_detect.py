@@ -268,3 +268,56 @@ def test_a_predicted_head_stays_predicted_when_a_plain_seed_finds_it_too(rig, sc
     assert len(fd.candidates) == ok.sum() and len(flagged) == 2
     for c in flagged:
         assert np.min(np.linalg.norm(P[:2] - c.p_base, axis=1)) < 3e-4
+
+
+def test_right_camera_detections_between_left_frames_keep_the_left_maps(rig, scene):
+    """The fusion's sweeps detect in right images (the right camera alone) between left frames of a pass."""
+    det = ScrewDetector()
+    T0, T1 = pass_pose(-0.02, lateral=0.004), pass_pose(0.02, lateral=0.004)
+    L0, R0 = stereo(rig, T0, scene, seed=30)
+    L1, R1 = stereo(rig, T1, scene, seed=32)
+    det.detect(L0, rig.left, T0, MEMBER, right_gray=R0, rig=rig)
+    det.detect(R0, rig.right, T0 @ invert_transform(rig.T_right_left), MEMBER)
+    a = det.detect(L1, rig.left, T1, MEMBER, right_gray=R1, rig=rig)
+    # once each: the left strip and its right-image strip, and the right camera's own strip
+    assert det.maps_made == 3
+    b = ScrewDetector().detect(L1, rig.left, T1, MEMBER, right_gray=R1, rig=rig)
+    assert len(a.candidates) == len(b.candidates) >= 3
+    assert np.abs(a.uv() - b.uv()).max() < 1e-3
+
+
+def test_detectors_share_their_templates_read_only():
+    a, b = ScrewDetector(), ScrewDetector(threshold=0.7)
+    assert a.bank is b.bank and a._bank is b._bank
+    with pytest.raises(ValueError):
+        a.bank[0].image[0, 0] = 1.0
+    assert ScrewDetector(res_m=0.0005).tsize > a.tsize  # another resolution, its own bank
+
+
+def test_cross_search_coarse_to_fine_finds_the_best_place_of_the_whole_square(rig, scene, frame):
+    """Scored every 2 px then pixel by pixel around the best, the cross lands where scoring all 121 places does."""
+    from screwsight.screws.detect import _patches, _peak_offsets, _window_index
+
+    T, L, R = frame
+    det = ScrewDetector()
+    warp = det.strip_for(MEMBER, T, rig.left, rig.left.size)
+    S = warp.warp(L)
+    uv, ok = _in_view(rig, T, scene)
+    d = np.array([s.position for s in scene])[ok] - warp.origin
+    rows = ((d @ warp.R_base_member[:, 1]) - warp.t0) / warp.res
+    cols = ((d @ warp.R_base_member[:, 0]) - warp.s0) / warp.res
+    # start 1-3 px off each head, as the whole-head match may leave it
+    rng = np.random.default_rng(5)
+    r0, c0 = rows + rng.uniform(-3, 3, len(rows)), cols + rng.uniform(-3, 3, len(cols))
+    r, c = det._centre_on_cross(S, r0, c0)
+    # the reference: every place of the +-5 px square
+    k, n = det.cross_search_px, det.tsize + 2 * det.cross_search_px
+    ri, ci = np.rint(r0).astype(int), np.rint(c0).astype(int)
+    res = det._cross.zncc_best(_patches(S, ri, ci, n, _window_index(n, det._cross.pix, k))).reshape(-1, 2 * k + 1,
+                                                                                                   2 * k + 1)
+    a, b = np.divmod(res.reshape(len(res), -1).argmax(axis=1), 2 * k + 1)
+    assert np.all((a > 1) & (a < 2 * k - 1) & (b > 1) & (b < 2 * k - 1))  # inside: the subpixel step is defined
+    dy, dx = _peak_offsets(res, a, b)
+    assert np.abs(r - (ri - k + a + dy)).max() < 1e-9 and np.abs(c - (ci - k + b + dx)).max() < 1e-9
+    # and the cross is the head's: within 0.3 px of the true centre
+    assert np.hypot(r - rows, c - cols).max() < 0.3

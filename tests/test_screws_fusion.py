@@ -445,3 +445,23 @@ def test_running_plane_above_half_a_board_is_not_trusted(rig, level_m, expected)
         assert got is None
     else:
         assert got == pytest.approx(expected, abs=1e-6)
+
+
+def test_running_plane_follows_each_new_view(rig):
+    """Asked between frames (the detector's gate, the predictions), the plane is that of every view so far."""
+    z = MEMBER.R_base_member()[:, 2]
+    heads = screw_positions_along(MEMBER, [-0.05, 0.0, 0.05])
+    levels = [0.003, 0.003, -0.004, -0.004, -0.004]
+    trk = ScrewTracker(MEMBER)
+    for k, level in enumerate(levels):
+        T = _up(0.01 * k)
+        fds = [_view(rig, T, p, p_stereo=p + level * z, index=k) for p in heads]
+        fd = fds[0]
+        fd.candidates = [c for f in fds for c in f.candidates]
+        trk.update(fd, rig.left, T)
+        got = trk.running_plane_offset()
+        if k == 0:
+            assert got is None  # one view per track
+        else:
+            # each track's median over its views so far: the levels' median
+            assert got == pytest.approx(float(np.median(levels[: k + 1])), abs=1e-6)

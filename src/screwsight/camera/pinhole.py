@@ -206,9 +206,10 @@ class PinholeCamera:
     # --- normalised plane <-> pixels -----------------------------------
     def _to_px(self, xy: np.ndarray) -> np.ndarray:
         K = self.K
-        u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
-        v = K[1, 1] * xy[:, 1] + K[1, 2]
-        return np.column_stack([u, v])
+        out = np.empty((len(xy), 2))
+        out[:, 0] = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
+        out[:, 1] = K[1, 1] * xy[:, 1] + K[1, 2]
+        return out
 
     def _from_px(self, uv: np.ndarray) -> np.ndarray:
         K = self.K
@@ -222,9 +223,10 @@ class PinholeCamera:
         x, y = xy[:, 0], xy[:, 1]
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        return np.column_stack([xd, yd])
+        out = np.empty((len(xy), 2))
+        out[:, 0] = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        out[:, 1] = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return out
 
     def undistort_normalized(self, xy_d: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`distort_normalized` by Newton's method, (N, 2) -> (N, 2).
@@ -302,10 +304,9 @@ class PinholeCamera:
             (where the polynomial turns back; none for the usual lenses).
         """
         p = np.asarray(p_cam, dtype=float).reshape(-1, 3)
-        z = p[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xy = p[:, :2] / z[:, None]
-        xy[~(z > 0)] = np.nan
+        z = p[:, 2:]
+        # (divide only in front: no warnings, and NaN behind the camera)
+        xy = np.divide(p[:, :2], z, out=np.full((len(p), 2), np.nan), where=z > 0)
         if distort and self.has_distortion:
             xy = self._distort_checked(xy)
         return self._to_px(xy)

@@ -42,6 +42,7 @@ Every candidate's pixel coordinates are in the RAW (distorted) left image.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -423,6 +424,25 @@ def _patches(S: np.ndarray, rows: np.ndarray, cols: np.ndarray, size: int, index
     return np.take(win, index, axis=1)
 
 
+def _nms(cands: list[tuple[float, float, float, int, bool]], min_d: float) -> list[tuple[float, float, float, int, bool]]:
+    """Non-maximum suppression of candidates ``(row, col, score, template, predicted)``: one per ``min_d`` px.
+
+    Strongest first. A suppressed candidate that a track predicted makes the
+    one kept in its place predicted too: else a plain seed on the same head
+    (equal or higher score) would hold it to the unpredicted threshold.
+    """
+    kept: list[tuple[float, float, float, int, bool]] = []
+    d2 = min_d * min_d
+    for c in sorted(cands, key=lambda c: -c[2]):
+        near = [i for i, q in enumerate(kept) if (c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 < d2]
+        if not near:
+            kept.append(c)
+        elif c[4]:
+            q = kept[near[0]]
+            kept[near[0]] = (q[0], q[1], q[2], q[3], True)
+    return kept
+
+
 class _StageClock:
     """Seconds spent in each stage of one :meth:`ScrewDetector.detect` call (``stages``, in order)."""
 
@@ -434,6 +454,11 @@ class _StageClock:
         t = time.perf_counter()
         self.stages[name] = t - self.t
         self.t = t
+
+
+#: Pass maps a detector keeps (one per member line, camera and image size):
+#: a pass's left and right cameras, with room for a second member.
+_MAX_PASS_STRIPS = 4
 
 
 @dataclass
@@ -463,6 +488,66 @@ class _PassStrips:
     right: StripWarp | None = None
     right_margin: int = 0
     right_bad: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class _Templates:
+    """What a detector matches with, for one strip resolution and head size (see :func:`_templates`)."""
+
+    bank: tuple
+    tsize: int
+    kinds: tuple
+    bank_set: _TemplateSet
+    cross_set: _TemplateSet
+    seed_tpls: tuple
+    r_px: float
+
+
+@functools.lru_cache(maxsize=8)
+def _templates(res_m: float, head_diameter_m: float) -> _Templates:
+    """The bank, the cross set and the seed templates, made once per (resolution, head size).
+
+    Rendering them is ~30 ms, as long as ten frames of detection; every pass
+    makes a detector, so they are shared (read-only) between detectors.
+    """
+    from .template import render_head
+
+    bank = template_bank(res_m)
+    tsize = bank[0].image.shape[0]
+    kinds = [t.kind for t in bank]
+    r_px = head_diameter_m / 2 / res_m
+    # One mask for the whole bank (1.25 nominal head radii): one gather of
+    # the image patches and one matrix product score every template.
+    yy, xx = np.mgrid[0:tsize, 0:tsize]
+    rad = np.hypot(xx - (tsize - 1) / 2.0, yy - (tsize - 1) / 2.0).ravel()
+    idx = np.flatnonzero(rad <= 1.25 * r_px)
+    bank_set = _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in bank]),
+                               np.column_stack([yy.ravel()[idx], xx.ravel()[idx]]))
+    # For the right image: the cross alone, inside the head (0.9 radii). The
+    # cross lies on the head's face; the dark crescent a lamp casts beside a
+    # head lies on the member face 9.5 mm behind it, and matched together
+    # with the head it pulls the triangulated point up to the face.
+    idx_in = np.flatnonzero(rad <= 0.9 * r_px)
+    cross_set = _TemplateSet.of(np.stack([t.image.ravel()[idx_in] for t in bank if t.kind == "glare"]),
+                                np.column_stack([yy.ravel()[idx_in], xx.ravel()[idx_in]]))
+    # Two seed templates: a bright head on a dark ground, and a head lost in
+    # glare where only the cross is left (a dark blob); each the cross
+    # averaged over its rotations.
+    # (Half resolution: the seed search runs on the strip downsampled by 2.)
+    r2 = r_px / 2
+    size = int(np.ceil(2 * r2 * 1.3)) | 1
+    rots = np.linspace(0, np.pi / 2, 6, endpoint=False)
+    seed_tpls = [
+        np.mean([render_head(size, 2 * r2, cross_angle_rad=a, recess=0.15, cross_width=0.22)
+                 for a in rots], axis=0).astype(np.float32),
+        np.mean([render_head(size, 2 * r2, cross_angle_rad=a, background=1.0, recess=0.15, cross_width=0.22)
+                 for a in rots], axis=0).astype(np.float32),
+    ]
+    for t in bank:
+        t.image.flags.writeable = False
+    for t in seed_tpls:
+        t.flags.writeable = False
+    return _Templates(tuple(bank), tsize, tuple(kinds), bank_set, cross_set, tuple(seed_tpls), r_px)
 
 
 class ScrewDetector:
@@ -525,12 +610,20 @@ class ScrewDetector:
         how far the resampled strip may be from the exact head-plane image,
         which moves the heads' pixel phase (the subpixel peak's bias changes
         by at most ~0.6 of it) and the right-image search (+-1 px slack).
-        0.1 px: a camera drifting 0.12 mm across the member gets new maps.
+        0.3 px (0.2 mm across the member at 0.3 m): the closed loop's servo
+        error (1e-4 rad per joint) moves the view 0.07 px median, 0.13 px p90
+        from the pass's first pose on the simulator's passes (0.04-0.30 px on
+        the benchmark's flown pass); at 0.1 px a third of the simulator's
+        frames made new maps (+2.3 ms each), and fig7 on scenes 1-6 at 10 and
+        30/m gave the same recall and precision with 0.3 px, error medians
+        and p95 within 0.04 mm either way.
 
     Notes
     -----
-    The detector keeps the strip maps of the last pass (:class:`_PassStrips`):
-    one detector per pass, or frames in pass order, make them once per pass.
+    The detector keeps the strip maps of its pass (:class:`_PassStrips`), one
+    set per camera (the fusion's sweeps detect in the right images alone
+    between left frames): one detector per pass makes them once per pass and
+    camera, plus where a frame's pose is past ``reuse_tol_px``.
     """
 
     def __init__(
@@ -549,7 +642,7 @@ class ScrewDetector:
         seed_threshold: float = 0.4,
         use_right: bool = True,
         board_thickness_m: float = BOARD_THICKNESS_M,
-        reuse_tol_px: float = 0.1,
+        reuse_tol_px: float = 0.3,
     ) -> None:
         self.res_m = float(res_m)
         self.head_diameter_m = float(head_diameter_m)
@@ -569,49 +662,28 @@ class ScrewDetector:
         self.cross_search_px = 5
         self.cross_threshold = 0.6
         self.board_thickness_m = float(board_thickness_m)
-        self.bank = template_bank(self.res_m)
-        self.tsize = self.bank[0].image.shape[0]
-        self.kinds = [t.kind for t in self.bank]
-        r_px = head_diameter_m / 2 / self.res_m
-        # One mask for the whole bank (1.25 nominal head radii): one gather of
-        # the image patches and one matrix product score every template.
-        yy, xx = np.mgrid[0:self.tsize, 0:self.tsize]
-        rad = np.hypot(xx - (self.tsize - 1) / 2.0, yy - (self.tsize - 1) / 2.0).ravel()
-        idx = np.flatnonzero(rad <= 1.25 * r_px)
-        self._bank = _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in self.bank]),
-                                     np.column_stack([yy.ravel()[idx], xx.ravel()[idx]]))
-        # For the right image: the cross alone, inside the head (0.9 radii). The
-        # cross lies on the head's face; the dark crescent a lamp casts beside a
-        # head lies on the member face 9.5 mm behind it, and matched together
-        # with the head it pulls the triangulated point up to the face.
-        idx_in = np.flatnonzero(rad <= 0.9 * r_px)
-        self._cross = _TemplateSet.of(np.stack([t.image.ravel()[idx_in] for t in self.bank if t.kind == "glare"]),
-                                      np.column_stack([yy.ravel()[idx_in], xx.ravel()[idx_in]]))
-        from .template import render_head
-
-        # Two seed templates: a bright head on a dark ground, and a head lost in
-        # glare where only the cross is left (a dark blob); each the cross
-        # averaged over its rotations.
-        # (Half resolution: the seed search runs on the strip downsampled by 2.)
-        r2 = r_px / 2
-        size = int(np.ceil(2 * r2 * 1.3)) | 1
-        rots = np.linspace(0, np.pi / 2, 6, endpoint=False)
-        self._seed_tpls = [
-            np.mean([render_head(size, 2 * r2, cross_angle_rad=a, recess=0.15, cross_width=0.22)
-                     for a in rots], axis=0).astype(np.float32),
-            np.mean([render_head(size, 2 * r2, cross_angle_rad=a, background=1.0, recess=0.15, cross_width=0.22)
-                     for a in rots], axis=0).astype(np.float32),
-        ]
+        tpl = _templates(self.res_m, self.head_diameter_m)
+        self.bank, self.tsize, self.kinds = tpl.bank, tpl.tsize, tpl.kinds
+        self._bank, self._cross, self._seed_tpls = tpl.bank_set, tpl.cross_set, tpl.seed_tpls
+        r_px = tpl.r_px
         self.nms_px = int(round(r_px))
         self._nms_kernel = np.ones((self.nms_px + 1 | 1,) * 2, np.uint8)
-        self._strips: _PassStrips | None = None
+        # The pass maps per camera: the fusion's later sweeps detect in the right
+        # images (the right camera alone) between left frames of the same pass.
+        self._strips: dict[tuple, _PassStrips] = {}
         self._rig_inverse: tuple[np.ndarray, np.ndarray] | None = None
         self._member_hit: tuple[MemberEstimate, tuple, MemberEstimate] | None = None
         # Patch indices in the windows around seeds (+-2 px) and candidates (cross, +-5 px).
         self._srch = 2
         self._bank_index = _window_index(self.tsize + 2 * self._srch, self._bank.pix, self._srch)
-        self._cross_index = _window_index(self.tsize + 2 * self.cross_search_px, self._cross.pix,
-                                          self.cross_search_px)
+        # The cross search's places (see _centre_on_cross): every 2 px of the +-5 px
+        # square, then a 5 x 5 square of it (its corner added per candidate).
+        size = self.tsize + 2 * self.cross_search_px
+        self._cross_steps = np.arange(1, 2 * self.cross_search_px, 2)
+        pos = np.array([(a, b) for a in self._cross_steps for b in self._cross_steps])
+        self._cross_coarse = (pos[:, None, 0] + self._cross.pix[None, :, 0]) * size + pos[:, None, 1] \
+            + self._cross.pix[None, :, 1]
+        self._cross_fine = _window_index(size, self._cross.pix, 2)
         # The seed templates, zero-mean and unit-norm, for one shared normalisation (see _seed_response).
         self._seed_unit = [((t - t.mean()) / np.linalg.norm(t - t.mean())).astype(np.float32) for t in self._seed_tpls]
         #: Strip maps made (new passes, or poses too far from the pass's) since construction.
@@ -634,12 +706,14 @@ class ScrewDetector:
         import cv2
 
         key = (tuple(m.point), tuple(m.direction), m.width_m, id(camera), tuple(image_size))
-        ps = self._strips
-        if ps is not None and ps.key == key:
+        ps = self._strips.get(key)
+        if ps is not None and ps.left.camera is camera:
             w = ps.left.shifted(T, self.reuse_tol_px)
             if w is not None:
                 return ps, w
-        self._strips = None
+        self._strips.pop(key, None)
+        if len(self._strips) >= _MAX_PASS_STRIPS:
+            self._strips.clear()
         w = self.strip_for(m, T, camera, image_size)
         self.maps_made += 1
         if w is None:
@@ -656,8 +730,8 @@ class ScrewDetector:
         ok[: max(int(np.floor((-t_max - w.t0) / w.res)), half + srch)] = False
         ok[min(int(np.ceil((t_max - w.t0) / w.res)), rows - 1 - half - srch) + 1:] = False
         ok2 = cv2.resize(ok.astype(np.uint8), (cols // 2, rows // 2), interpolation=cv2.INTER_NEAREST).astype(bool)
-        self._strips = _PassStrips(key, w, ok, ok2)
-        return self._strips, w
+        ps = self._strips[key] = _PassStrips(key, w, ok, ok2)
+        return ps, w
 
     def _right_strip(self, ps: _PassStrips, warp: StripWarp, T_base_right: np.ndarray, cam_r: object,
                      margin: int) -> StripWarp | None:
@@ -770,9 +844,18 @@ class ScrewDetector:
             pcol = np.rint(((d @ R[:, 0]) - warp.s0) / warp.res).astype(int)
             inside = (prow >= 0) & (prow < rows) & (pcol >= 0) & (pcol < cols)
             inside[inside] = okc[prow[inside], pcol[inside]]
-            sr = np.concatenate([sr, prow[inside]])
-            sc = np.concatenate([sc, pcol[inside]])
-            spred = np.concatenate([spred, np.ones(int(inside.sum()), dtype=bool)])
+            prow, pcol = prow[inside], pcol[inside]
+            # A plain seed within 1 px of a prediction searches the same head (its
+            # +-srch square nearly the same): it takes the prediction's lower threshold
+            # and the prediction adds no seed.
+            if len(sr) and len(prow):
+                near = (np.abs(sr[:, None] - prow[None]) <= 1) & (np.abs(sc[:, None] - pcol[None]) <= 1)
+                spred = near.any(axis=1)
+                new = ~near.any(axis=0)
+                prow, pcol = prow[new], pcol[new]
+            sr = np.concatenate([sr, prow])
+            sc = np.concatenate([sc, pcol])
+            spred = np.concatenate([spred, np.ones(len(prow), dtype=bool)])
         clock("seeds")
         if not len(sr):
             return out
@@ -791,25 +874,20 @@ class ScrewDetector:
         dy, dx = _peak_offsets(z, a3, b3)
         cr = (sr + a3 - srch + dy)[acc]
         cc = (sc + b3 - srch + dx)[acc]
+        # As Python numbers: the NMS is a short Python loop, ~5x slower on numpy scalars.
+        cands = list(zip(cr.tolist(), cc.tolist(), score[acc].tolist(), best_t[acc].tolist(), spred[acc].tolist()))
+        min_d = self.head_diameter_m / self.res_m * 0.75
+        # One per head before the cross search (a head's plain and predicted seeds, and
+        # seeds +-2 px apart, find it alike), and again after it (two candidates the
+        # cross moved onto one head).
+        kept = _nms(cands, min_d)
         clock("bank")
         # Centre on the cross: a lamp's dark crescent beside a head can pull the
         # whole-head match a few mm aside (dark phosphate heads).
-        cr, cc = self._centre_on_cross(S, cr, cc)
+        if kept:
+            kr, kc = self._centre_on_cross(S, np.array([c[0] for c in kept]), np.array([c[1] for c in kept]))
+            kept = _nms([(r_, c_) + q[2:] for r_, c_, q in zip(kr.tolist(), kc.tolist(), kept)], min_d)
         clock("cross")
-        cands = list(zip(cr, cc, score[acc], best_t[acc], spred[acc]))
-        # NMS among accepted candidates: one per head.
-        cands.sort(key=lambda c: -c[2])
-        kept: list[tuple[float, float, float, int, bool]] = []
-        min_d = self.head_diameter_m / self.res_m * 0.75
-        for c in cands:
-            near = [i for i, q in enumerate(kept) if (c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 < min_d ** 2]
-            if not near:
-                kept.append(c)
-            elif c[4]:
-                # A track predicted this head: the kept (stronger) candidate on it is predicted too,
-                # or a plain seed on the same pixel would hold it to the unpredicted threshold.
-                q = kept[near[0]]
-                kept[near[0]] = (q[0], q[1], q[2], q[3], True)
         if not kept:
             out.max_corr = float(np.max(ncc)) if ncc.size else float("nan")
             return out
@@ -923,6 +1001,12 @@ class ScrewDetector:
         ``S`` is the strip image (rows, cols); ``r``, ``c`` (N,) the
         candidates' subpixel strip positions. Those too near the strip's
         border, or without a clear cross, stay where they are.
+
+        Coarse to fine: the cross's score is smooth over a few pixels (a
+        13 px head), so the +-5 px square is scored every 2 px (25 places,
+        ``_cross_coarse``), then pixel by pixel on the 5 x 5 around the best
+        of those (``_cross_fine``, kept inside the square): 50 places for
+        121, the same best place on the simulator's passes.
         """
         half, k = self.tsize // 2, self.cross_search_px
         rows, cols = S.shape
@@ -930,22 +1014,32 @@ class ScrewDetector:
         ok = (ri - half - k >= 0) & (ci - half - k >= 0) & (ri + half + k < rows) & (ci + half + k < cols)
         if not ok.any():
             return r, c
-        nb = 2 * k + 1
-        res = self._cross.zncc_best(_patches(S, ri[ok], ci[ok], self.tsize + 2 * k, self._cross_index)
-                                    ).reshape(-1, nb, nb)
-        j = np.arange(len(res))
-        flat = res.reshape(len(res), -1).argmax(axis=1)
-        a, b = np.divmod(flat, nb)
-        best = res.reshape(len(res), -1)[j, flat]
-        a1, b1 = _clamp(a, 1, nb - 2), _clamp(b, 1, nb - 2)
-        inner = (a > 0) & (a < nb - 1) & (b > 0) & (b < nb - 1)
+        size = self.tsize + 2 * k
+        h, w = size // 2, S.shape[1]
+        g = np.arange(size)
+        win = np.take(S, ((ri[ok] - h) * w + (ci[ok] - h))[:, None] + (g[:, None] * w + g[None, :]).ravel())
+        n = len(win)
+        j = np.arange(n)
+        coarse = self._cross.zncc_best(np.take(win, self._cross_coarse, axis=1))  # (n, 25)
+        ac, bc = np.divmod(coarse.argmax(axis=1), len(self._cross_steps))
+        # The fine square's corner in the search square (0 .. 2k), kept inside it.
+        fr = _clamp(self._cross_steps[ac] - 2, 0, 2 * k - 4)
+        fc = _clamp(self._cross_steps[bc] - 2, 0, 2 * k - 4)
+        shift = j * size * size + fr * size + fc
+        res = self._cross.zncc_best(np.take(win.ravel(), shift[:, None, None] + self._cross_fine)).reshape(n, 5, 5)
+        flat = res.reshape(n, -1).argmax(axis=1)
+        a, b = np.divmod(flat, 5)
+        best = res.reshape(n, -1)[j, flat]
+        a1, b1 = _clamp(a, 1, 3), _clamp(b, 1, 3)
+        # Subpixel only where both neighbours were scored (inside the fine square).
+        inner = (a > 0) & (a < 4) & (b > 0) & (b < 4)
         dy, dx = _peak_offsets(res, a1, b1)
         dy, dx = np.where(inner, dy, 0.0), np.where(inner, dx, 0.0)
         move = best >= self.cross_threshold
         r, c = r.copy(), c.copy()
         sel = np.flatnonzero(ok)[move]
-        r[sel] = (ri[ok] - k + a + dy)[move]
-        c[sel] = (ci[ok] - k + b + dx)[move]
+        r[sel] = (ri[ok] - k + fr + a + dy)[move]
+        c[sel] = (ci[ok] - k + fc + b + dx)[move]
         return r, c
 
     @staticmethod

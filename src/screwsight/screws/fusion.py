@@ -78,10 +78,21 @@ class Observation:
         return self._ray
 
 
+def _set_rays(obs: list[Observation], camera: object) -> None:
+    """:meth:`Observation.ray` of several views at once (one lens inversion for all: it dominates the fusion)."""
+    if not obs:
+        return
+    d = camera.backproject(np.array([[o.candidate.u, o.candidate.v] for o in obs]), distorted=True)
+    for o, d_cam in zip(obs, d):
+        T = np.asarray(o.T_base_camera, dtype=float)
+        o._ray = (T[:3, 3].copy(), T[:3, :3] @ d_cam)
+
+
 def _on_plane(obs: list[Observation], camera: object, origin: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """(N, 3) where the views' rays meet a plane, ``base``; rows parallel to it or meeting it behind are dropped."""
     if not obs:
         return np.zeros((0, 3))
+    _set_rays([o for o in obs if o._ray is None], camera)
     c, r = (np.array(a) for a in zip(*(o.ray(camera) for o in obs)))
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = ((origin - c) @ normal) / (r @ normal)
@@ -100,6 +111,9 @@ class Track:
     #: (frame, NCC) of other frames' right images that found a one-view track
     #: where its stereo pair placed it (:meth:`ScrewTracker.add_right_views`).
     right_views: list[tuple[int, float]] = field(default_factory=list)
+    #: ((views, plane offset, camera), point) of the last :meth:`ScrewTracker._plane_positions`:
+    #: observations are only ever added, so the point holds until the next one.
+    _plane_memo: tuple | None = field(default=None, repr=False, compare=False)
 
     def update_position(self) -> None:
         """Running position (for the predictions): median of the head-plane points."""
@@ -289,6 +303,7 @@ class ScrewTracker:
         self.tracks: list[Track] = []
         self._next = 0
         self._camera = None
+        self._plane_offset_memo: tuple | None = None
         self.board_thickness_m = float(board_thickness_m)
         self.head_origin = self.member.point - self.board_thickness_m * self.R[:, 2]
         self.min_plane_screws = int(min_plane_screws)
@@ -319,8 +334,9 @@ class ScrewTracker:
     def detector_points(self, tracks: list[Track], camera: object, T_base_camera: np.ndarray) -> np.ndarray:
         from .detect import backproject_to_plane
 
-        pts = self._plane_positions(tracks, self.running_plane_offset())
-        if not len(pts) or self.running_plane_offset() is None:
+        offset = self.running_plane_offset()
+        pts = self._plane_positions(tracks, offset)
+        if not len(pts) or offset is None:
             return pts
         p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)), pts)
         uv = camera.project(p_cam, distort=True)
@@ -337,10 +353,14 @@ class ScrewTracker:
         if offset_m is None or self._camera is None:
             return np.array([t.position for t in tracks], dtype=float).reshape(-1, 3)
         origin = self.head_origin + offset_m * self.R[:, 2]
+        _set_rays([o for t in tracks for o in t.observations if o._ray is None], self._camera)
         out = []
         for t in tracks:
-            p = _on_plane(t.observations, self._camera, origin, self.R[:, 2])
-            out.append(np.median(p, axis=0) if len(p) else t.position)
+            key = (len(t.observations), offset_m, id(self._camera))
+            if t._plane_memo is None or t._plane_memo[0] != key:
+                p = _on_plane(t.observations, self._camera, origin, self.R[:, 2])
+                t._plane_memo = (key, np.median(p, axis=0) if len(p) else t.position)
+            out.append(t._plane_memo[1])
         return np.array(out, dtype=float).reshape(-1, 3)
 
     def update(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray) -> None:
@@ -561,18 +581,22 @@ class ScrewTracker:
         Median over the tracks with at least two views of their median
         triangulated height; None until three such tracks exist.
         """
+        # Tracks and their observations are only ever added: the same counts, the same answer
+        # (it is asked several times per frame).
+        key = (len(self.tracks), sum(len(t.observations) for t in self.tracks))
+        if self._plane_offset_memo is not None and self._plane_offset_memo[0] == key:
+            return self._plane_offset_memo[1]
         hs = [h for t in self.tracks if t.views >= 2
               and (h := t.stereo_height(self.head_origin, self.R[:, 2])) is not None]
-        if len(hs) < 3:
-            return None
-        level = self._head_level(hs)
+        level = None if len(hs) < 3 else self._head_level(hs)
         # A level more than half a board above the nominal plane is ambiguous: the
         # face's texture under a locator a few mm high (scene 4 afternoon: +7.4 mm,
         # the heads at -2.5), or the heads under a locator several mm low. Keep the
         # detector's wide gate around the nominal plane so heads below it stay in
         # view; the map's plane (screws()) decides at the end with both levels seen.
-        if level > 0.5 * self.board_thickness_m:
-            return None
+        if level is not None and level > 0.5 * self.board_thickness_m:
+            level = None
+        self._plane_offset_memo = (key, level)
         return level
 
     def _head_level(self, hs: list[float]) -> float:

@@ -321,3 +321,26 @@ def test_cross_search_coarse_to_fine_finds_the_best_place_of_the_whole_square(ri
     assert np.abs(r - (ri - k + a + dy)).max() < 1e-9 and np.abs(c - (ci - k + b + dx)).max() < 1e-9
     # and the cross is the head's: within 0.3 px of the true centre
     assert np.hypot(r - rows, c - cols).max() < 0.3
+
+
+def test_right_map_reused_up_to_its_own_tolerance(rig, scene):
+    """The right map only places the check's windows: reused past the left map's tolerance, the same stereo points."""
+    from screwsight.transforms import rotation_about
+
+    T0 = pass_pose(0.0, lateral=0.004)
+    T1 = T0.copy()
+    # 0.04 deg about the image rows: both maps' nodes move ~0.34 px
+    T1[:3, :3] = T0[:3, :3] @ rotation_about(np.array([1.0, 0.0, 0.0]), np.radians(0.04))
+    L0, R0 = stereo(rig, T0, scene, seed=40)
+    L1, R1 = stereo(rig, T1, scene, seed=42)
+    wide, narrow = ScrewDetector(reuse_tol_px=0.4), ScrewDetector(reuse_tol_px=0.4, right_reuse_tol_px=0.3)
+    for det in (wide, narrow):
+        det.detect(L0, rig.left, T0, MEMBER, right_gray=R0, rig=rig)
+    a = wide.detect(L1, rig.left, T1, MEMBER, right_gray=R1, rig=rig)
+    b = narrow.detect(L1, rig.left, T1, MEMBER, right_gray=R1, rig=rig)
+    assert (wide.maps_made, narrow.maps_made) == (2, 3)  # left + right once; the narrow one remakes its right map
+    sa = np.array([c.p_stereo for c in a.candidates if c.stereo])
+    sb = np.array([c.p_stereo for c in b.candidates if c.stereo])
+    assert len(sa) == len(sb) >= 2
+    # 0.34 px of window shift moves the right subpixel peak <= ~0.2 px (0.12 mm in the plane), x Z / b = 2.4 in height
+    assert np.abs(sa - sb).max() < 3e-4

@@ -617,6 +617,17 @@ class ScrewDetector:
         frames made new maps (+2.3 ms each), and fig7 on scenes 1-6 at 10 and
         30/m gave the same recall and precision with 0.3 px, error medians
         and p95 within 0.04 mm either way.
+    right_reuse_tol_px : float
+        The same for the right image's strip map. It only places the check's
+        search windows: the matched positions come through the map as it is
+        (:meth:`StripWarp.locate`), and a deviation moves a head within the
+        +-1 px across and the epipolar search. Its strip is wider than the
+        left one and its nodes reach the image's corners, where the servo
+        error moves them more (0.09-0.37 px on the benchmark's flown pass):
+        at 0.3 px its map was remade in 7 of 19 frames there, at 0.6 px in
+        0-3 of the three flown passes' 19, with the same or smaller stereo
+        errors (view median 0.34-0.38 mm, map 0.02-0.10 mm against the
+        truth); the simulator's recorded fig7 passes never reach 0.3 px.
 
     Notes
     -----
@@ -643,6 +654,7 @@ class ScrewDetector:
         use_right: bool = True,
         board_thickness_m: float = BOARD_THICKNESS_M,
         reuse_tol_px: float = 0.3,
+        right_reuse_tol_px: float = 0.6,
     ) -> None:
         self.res_m = float(res_m)
         self.head_diameter_m = float(head_diameter_m)
@@ -658,6 +670,7 @@ class ScrewDetector:
         self.use_right = bool(use_right)
         self.seed_threshold = seed_threshold
         self.reuse_tol_px = float(reuse_tol_px)
+        self.right_reuse_tol_px = float(right_reuse_tol_px)
         # Cross refinement: +-5 px (3 mm) and a clear cross (NCC >= 0.6).
         self.cross_search_px = 5
         self.cross_threshold = 0.6
@@ -750,7 +763,7 @@ class ScrewDetector:
             ps.right_bad = cv2.integral((~r.valid).view(np.uint8))
             return r
         # Moved with the left strip (the rig is rigid): the same grid, the same pixels.
-        r = ps.right.shifted(T_base_right, self.reuse_tol_px, s0=warp.s0 - ps.right_margin * warp.res)
+        r = ps.right.shifted(T_base_right, self.right_reuse_tol_px, s0=warp.s0 - ps.right_margin * warp.res)
         if r is None:
             ps.right = None
             return self._right_strip(ps, warp, T_base_right, cam_r, margin)

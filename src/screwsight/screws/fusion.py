@@ -329,19 +329,28 @@ class ScrewTracker:
         """
         self._camera = camera
         tracks = [t for t in self.tracks if t.position is not None and t.views >= self.min_predict_views]
-        return self.detector_points(tracks, camera, T_base_camera)
+        return self.detector_points(tracks, T_base_camera)
 
-    def detector_points(self, tracks: list[Track], camera: object, T_base_camera: np.ndarray) -> np.ndarray:
-        from .detect import backproject_to_plane
+    def detector_points(self, tracks: list[Track], T_base_camera: np.ndarray) -> np.ndarray:
+        """(P, 3) the tracks' heads where the detector's strip (the nominal head plane) shows them from a camera, ``base``.
 
+        Each track's point on the measured plane, moved along its viewing ray
+        from ``T_base_camera``'s centre to the nominal plane; the tracks'
+        nominal-plane positions while the plane is not measured.
+        """
         offset = self.running_plane_offset()
         pts = self._plane_positions(tracks, offset)
         if not len(pts) or offset is None:
             return pts
-        p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)), pts)
-        uv = camera.project(p_cam, distort=True)
-        q = backproject_to_plane(camera, T_base_camera, uv, self.head_origin, self.R[:, 2])
-        return np.where(np.isfinite(q), q, pts)
+        # Where each point's viewing ray (camera centre -> point: the pixel it
+        # images, through any lens) meets the nominal plane.
+        c = np.asarray(T_base_camera, float)[:3, 3]
+        n = self.R[:, 2]
+        d = pts - c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = ((self.head_origin - c) @ n) / (d @ n)
+        q = c + lam[:, None] * d
+        return np.where((lam > 0)[:, None] & np.isfinite(q), q, pts)
 
     def _plane_positions(self, tracks: list[Track], offset_m: float | None) -> np.ndarray:
         """(N, 3) tracks' positions on the head plane ``offset_m`` above the nominal one (nominal if None).

@@ -286,7 +286,7 @@ def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetect
             continue
         left, right = images
         again = det.detect(left, rig.left, T, member, right_gray=right, rig=rig,
-                           predicted_base=trk.detector_points(targets, rig.left, T), plane_offset_m=plane,
+                           predicted_base=trk.detector_points(targets, T), plane_offset_m=plane,
                            index=fd.index)
         fd.candidates.extend(trk.add_look_back(again, rig.left, T, targets))
 
@@ -315,7 +315,7 @@ def _right_views(used: list, rig: object, member: MemberEstimate, det: ScrewDete
         if images is None:
             continue
         dets = det.detect(images[1], rig.right, T_base_right, member,
-                          predicted_base=trk.detector_points(targets, rig.right, T_base_right), plane_offset_m=plane,
+                          predicted_base=trk.detector_points(targets, T_base_right), plane_offset_m=plane,
                           index=fd.index)
         trk.add_right_views(dets, rig.right, T_base_right, targets)
 

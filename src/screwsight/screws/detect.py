@@ -417,11 +417,14 @@ def _patches(S: np.ndarray, rows: np.ndarray, cols: np.ndarray, size: int, index
     from :func:`_window_index` picks every patch of every window in one
     ``take``. The windows must lie inside ``S``.
     """
+    return np.take(_windows(S, rows, cols, size), index, axis=1)
+
+
+def _windows(S: np.ndarray, rows: np.ndarray, cols: np.ndarray, size: int) -> np.ndarray:
+    """The ``size``-square windows (K, size^2) of an image centred at integer points (K,): one ``take``; inside ``S``."""
     h, w = size // 2, S.shape[1]
     g = np.arange(size)
-    offsets = (g[:, None] * w + g[None, :]).ravel()
-    win = np.take(S, ((rows - h) * w + (cols - h))[:, None] + offsets)
-    return np.take(win, index, axis=1)
+    return np.take(S, ((rows - h) * w + (cols - h))[:, None] + (g[:, None] * w + g[None, :]).ravel())
 
 
 def _nms(cands: list[tuple[float, float, float, int, bool]], min_d: float) -> list[tuple[float, float, float, int, bool]]:
@@ -701,7 +704,8 @@ class ScrewDetector:
         self._seed_unit = [((t - t.mean()) / np.linalg.norm(t - t.mean())).astype(np.float32) for t in self._seed_tpls]
         #: Strip maps made (new passes, or poses too far from the pass's) since construction.
         self.maps_made = 0
-        #: Seconds per stage of the last :meth:`detect` (maps, warp, seeds, bank, cross, nms_locate, right, output).
+        #: Seconds per stage of the last :meth:`detect`: maps, warp, seeds, bank (with the first NMS), cross (with the
+        #: second), locate (positions), right, output.
         self.last_stages: dict[str, float] = {}
 
     # -- one frame -------------------------------------------------------
@@ -907,7 +911,7 @@ class ScrewDetector:
         kr = np.array([c[0] for c in kept], dtype=float)
         kc = np.array([c[1] for c in kept], dtype=float)
         uv, p_plane = warp.locate(kr, kc)
-        clock("nms_locate")
+        clock("locate")
         stereo_ok = np.zeros(len(kept), dtype=bool)
         right_scores: list[float | None] = [None] * len(kept)
         p_st = np.full_like(p_plane, np.nan)
@@ -1019,7 +1023,9 @@ class ScrewDetector:
         13 px head), so the +-5 px square is scored every 2 px (25 places,
         ``_cross_coarse``), then pixel by pixel on the 5 x 5 around the best
         of those (``_cross_fine``, kept inside the square): 50 places for
-        121, the same best place on the simulator's passes.
+        121. On the 1270 detector calls of fig7's scenes 1-6 (10 and 30/m)
+        it found the whole square's best place for 5904 of the 5907
+        candidates.
         """
         half, k = self.tsize // 2, self.cross_search_px
         rows, cols = S.shape
@@ -1028,9 +1034,7 @@ class ScrewDetector:
         if not ok.any():
             return r, c
         size = self.tsize + 2 * k
-        h, w = size // 2, S.shape[1]
-        g = np.arange(size)
-        win = np.take(S, ((ri[ok] - h) * w + (ci[ok] - h))[:, None] + (g[:, None] * w + g[None, :]).ravel())
+        win = _windows(S, ri[ok], ci[ok], size)
         n = len(win)
         j = np.arange(n)
         coarse = self._cross.zncc_best(np.take(win, self._cross_coarse, axis=1))  # (n, 25)

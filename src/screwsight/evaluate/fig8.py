@@ -46,7 +46,6 @@ def run(args: argparse.Namespace) -> int:
     mine = [s for s in sim.scene.ground_truth.screws_on(g.id) if s.visible]
     ten = sorted(sorted(mine, key=lambda s: abs(float((s.position - mid) @ g.direction)))[:10],
                  key=lambda s: float((s.position - g.start) @ g.direction))
-    labels = {s.id: k + 1 for k, s in enumerate(ten)}
     bar = Progress(sum(len(pass_poses(g, r, 0.3, length_m=args.length)) for r in rates), "fig8")
     counts = {}
     for rate in rates:

@@ -836,7 +836,7 @@ class ScrewDetector:
         S = warp.warp(gray)
         clock("warp")
         rows, cols = S.shape
-        n, half = self.tsize, self.tsize // 2
+        n = self.tsize
         srch = self._srch  # NCC neighbourhood around a seed: +-2 px
         okc, ok2 = ps.ok, ps.ok2
         if not okc.any():

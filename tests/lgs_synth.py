@@ -43,7 +43,8 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
                 screw_levels=(250, 120)):
     """Raw (distorted) uint8 grey left and right images.
 
-    members : list of (start (3,), end (3,), width) with start/end the face's centre line.
+    members : list of (start (3,), end (3,), width) or (start, end, width, level), start/end the face's
+        centre line, level its grey level (default ``face_level``).
     screws : list of (3,) centres of screw-head discs (level, at their own height).
     face_texture : float
         Amplitude (grey levels, +-) of a texture on the member faces (the
@@ -82,8 +83,9 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
         img[:] = slab_level[0] + (slab_level[1] - slab_level[0]) * tex[iv, iu]
         depth = ts
         gain = None
-        for k, (s, e, w) in enumerate(members):
+        for k, (s, e, w, *lev) in enumerate(members):
             s, e = np.asarray(s, float), np.asarray(e, float)
+            level = lev[0] if lev else face_level
             zf = s[2]
             tf = (zf - c[2]) / d[:, 2]
             P = c + tf[:, None] * d
@@ -96,9 +98,9 @@ def render_pair(rig, T_base_camera, members, z_face=2.0, face_level=200, slab_le
             if face_texture > 0:
                 ju = (P[hit, 0] * 400).astype(int) % tex.shape[1]
                 jv = (P[hit, 1] * 400 + 97).astype(int) % tex.shape[0]
-                img[hit] = face_level + face_texture * (2 * tex[jv, ju] - 1)
+                img[hit] = level + face_texture * (2 * tex[jv, ju] - 1)
             else:
-                img[hit] = face_level
+                img[hit] = level
             if k == 0 and face_shading is not None:
                 L_m = np.linalg.norm(e - s)
                 gain = lambda q, s=s, ax=ax, L_m=L_m: face_shading[0] + (face_shading[1] - face_shading[0]) * np.clip(

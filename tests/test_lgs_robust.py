@@ -196,6 +196,59 @@ def test_a_strip_flush_with_the_slab_is_not_a_member():
             assert "farther" in res.reason
 
 
+
+def test_a_band_refused_by_the_relief_test_is_not_matched_on_its_face(monkeypatch):
+    """The relief test needs only the band's coarse disparity, so it comes
+    before the face's own match: the flush strip of the test above (every
+    other check a member's) is refused without a face match, which in a view
+    with no member is most of the time of the failing locate (benchmark pair
+    3: four of its five face matches)."""
+    import screwsight.lgs.locate as loc
+
+    rig = bumblebee2_rig()
+    T = camera_below([0.004, -0.003, Z_FACE], 1.0, tilt_deg=5.0, yaw_deg=40.0, roll_axis=0.5)
+    m = member([-1.0, -0.6, Z_FACE + 0.12 - 1e-4], [1.0, 0.7, Z_FACE + 0.12 - 1e-4])
+    L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=Z_FACE, seed=5, face_level=170, face_texture=40.0)
+    faces = []
+    match_band = loc.match_band
+
+    def counting(*a, **kw):
+        if kw.get("head_radius_px", 0.0) > 0:
+            faces.append(a[4])
+        return match_band(*a, **kw)
+
+    monkeypatch.setattr(loc, "match_band", counting)
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.status == "not_found" and "farther" in res.reason, res.reason
+    assert faces == []
+
+
+def test_a_band_refused_by_the_relief_test_is_still_a_surface_when_a_member_is_found():
+    """A 25 mm strip on a plate 0.1 m below the member (flush with the plate:
+    refused by the relief test, its face matched only once a member is found)
+    is still a surface measured near the centre: the member, 0.1 m above it,
+    is not the lowest thing and is refused, as when every band's face was
+    matched before the relief test. Without the strip the member is found."""
+    rig = bumblebee2_rig()
+    T = camera_below([0.0, 0.0, Z_FACE], 1.0, tilt_deg=3.0, yaw_deg=10.0, roll_axis=0.3)
+    zp = Z_FACE - 0.1
+    joist = ([-1.0, 0.016, Z_FACE], [1.0, 0.016, Z_FACE], 0.025, 190)
+    # The strip starts 8 mm beside the joist's edge, across it, on a plate
+    # 90 mm wide (the relief test's bands beside the strip fall on the plate).
+    plate = ([0.0, -0.006, zp], [0.0, -0.4, zp], 0.09, 90)
+    strip = ([0.0, -0.008, zp - 1e-4], [0.0, -0.4, zp - 1e-4], 0.025, 200)
+    L, R = render_pair(rig, T, [joist], z_face=Z_FACE, seed=5, face_texture=30.0)
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member(joist[0], joist[1]), T, horizontal=True)
+    assert e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    L, R = render_pair(rig, T, [joist, strip, plate], z_face=Z_FACE, seed=5, face_texture=30.0)
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.status == "not_found", res.reason
+    # 0.1 m above the strip's face, within the depth noise of a coarse height.
+    gap = float(res.reason.split("candidates are ")[1].split(" m")[0])
+    assert gap == pytest.approx(0.1, abs=0.01)
+
 def test_coarse_band_search_is_the_section_by_section_search():
     """The coarse band search's second pass, all sections in one batch, gives
     each section's best disparity and ZNCC of the per-section search it

@@ -25,7 +25,7 @@ from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
 from .robust import (RobustParams, _gradients, _sobel, find_edges, find_pairs, find_partner_pairs, match_band,
-                     refine_edge, refine_edges)
+                     refine_edges)
 
 __all__ = [
     "MemberEstimate",
@@ -384,65 +384,35 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     rejected: list[str] = []
     surfaces_z: list[float] = []  # heights (base z, m) of the bands measured as one surface
     refined_pair: dict[int, tuple] = {}  # id(pair) -> its two edges refined in a batch
-    best_dist = np.inf
-    # The None marks where tier 2 joins the queue (found only when needed).
-    queue = [(0, p) for p in clean] + [(1, p) for p in rest] + [(2, None)]
-    tried = [0, 0, 0]
-    for tier, rp in queue:
-        if rp is None:
-            if verified:
-                break
-            if partners is None:
-                partners = find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
-            queue.extend((2, p) for p in partners)
-            # Their edges' second refinement (below) in one batch: the
-            # candidates are tried nearest first, so these are the ones that
-            # can be (a failing view tries them all).
-            first = partners[:params.max_candidates]
-            both = [e for p in first for e in (p.a, p.b)]
-            done = refine_edges(both, gxl, gyl, params, [_overlap_on(e, p) for p in first for e in (p.a, p.b)])
-            refined_pair = {id(p): (done[2 * i], done[2 * i + 1]) for i, p in enumerate(first)}
-            continue
-        if tried[tier] >= params.max_candidates:
-            continue
-        dist_c = rp.distance_to(centre)
-        if dist_c > best_dist + params.ambiguity_px:
-            if tier == 0:
-                continue  # further clean pairs cannot win; the other tier may be nearer
-            break
-        if tier == 1 and verified:
-            break  # a clean pair was verified: no need for the rest
-        tried[tier] += 1
-        # Second, full-density refinement of the two edges over the pair's overlap.
-        if id(rp) in refined_pair:
-            a, b = refined_pair[id(rp)]
-        else:
-            a = refine_edge(rp.a, gxl, gyl, params, _overlap_on(rp.a, rp))
-            b = refine_edge(rp.b, gxl, gyl, params, _overlap_on(rp.b, rp))
-        if a is None or b is None:
-            rejected.append("edge refinement failed")
-            continue
-        rr_ = find_pairs([a, b], RobustParams(**{**params.__dict__, "min_overlap_frac": 0.3,
-                                                  "min_edge_px": 0.5 * params.min_edge_px}))
-        if not rr_:
-            rejected.append("refined edges no longer a pair")
-            continue
-        rp = rr_[0]
-        # 1. The whole band, face and both edges (+1.5 px: the blurred edge
-        # profile), against the right image: is this a surface that matches
-        # (a member face does, a pair of unrelated edges does not), and at
-        # what disparity. Prior from the width: d = B * width_px / W for a face
-        # seen square on; foreshortening only narrows it (lower bound 0.8).
-        half = 0.5 * rp.width_px + 1.5
-        d_lo = max(prm.min_disparity_px, BAND_PRIOR[0] * geom.B * rp.width_px / max(widths))
-        d_hi = min(prm.max_disparity_px, BAND_PRIOR[1] * geom.B * rp.width_px / min(widths))
-        excl = params.screw_strip_frac * rp.width_px
-        bm = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm, (d_lo, d_hi), excl,
-                        coarse_only=True)
-        if not (bm.coarse_zncc >= params.min_band_zncc):
-            rejected.append(f"the band matches the right image poorly (ZNCC {bm.coarse_zncc:.2f})")
-            continue
-        # 2. The depth itself from the face's inside only: the long edges of a
+    repaired: dict[int, object] = {}  # id(pair) -> the Pair of those two edges (None: no longer a pair)
+    # The refined edges of a pair are paired again with looser overlap rules
+    # (the refinement's extent is the longest run, shorter than the seed's).
+    params_refined = RobustParams(**{**params.__dict__, "min_overlap_frac": 0.3,
+                                     "min_edge_px": 0.5 * params.min_edge_px})
+    deferred: list[tuple] = []  # (pair, coarse match, half, d_lo, excl) of the bands the relief test refused
+
+    def _relief(rp, bm, half: float) -> list[float]:
+        """Disparity (px) by which the view beside the band's edges is farther than the band, side by side
+        until one side is ``min_relief_px`` farther (the band just outside each edge, a quarter of its width
+        wide, where it matches the right image)."""
+        cn_ = np.array([-rp.centre_d[1], rp.centre_d[0]])
+        hs = 0.25 * rp.width_px + 1.0
+        relief: list[float] = []
+        for sgn in (1.0, -1.0):
+            side = match_band(fl, fr, None, None, rp.centre_p + sgn * (half + 1.0 + hs) * cn_, rp.centre_d,
+                              rp.overlap, hs, prm, (prm.min_disparity_px, bm.coarse_disparity + 2.0), 0.0,
+                              coarse_only=True)
+            if side.coarse_zncc >= params.min_band_zncc:
+                relief.append(bm.coarse_disparity - side.coarse_disparity)
+                if relief[-1] >= params.min_relief_px:
+                    break  # one side farther is enough (the other is searched only when this one is not)
+        return relief
+
+    def _surface(rp, bm, half: float, d_lo: float, excl: float):
+        """The band's face measured as one surface: ``(q, v, inl, P, seg, source)`` (its 3D line, the
+        inliers of its points ``P`` (N, 3) in ``base``, the 2D centre segment, ``face`` or ``edges``), or
+        why it is not one (str)."""
+        # The depth itself from the face's inside only: the long edges of a
         # rolled steel profile are its bends, whose outline moves with the
         # viewpoint (by about 1 px of disparity between the two cameras in
         # the simulator, as on a real profile); the face's own texture does
@@ -467,8 +437,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         ok = np.isfinite(use.disparity)
         uv3, d3 = use.uv[ok], use.disparity[ok]
         if len(d3) < MIN_POINTS_3D:
-            rejected.append(f"{len(d3)} stereo points on the band")
-            continue
+            return f"{len(d3)} stereo points on the band"
         P = geom.points(uv3, d3)
         finite = np.all(np.isfinite(P), axis=1)
         P = P[finite]
@@ -477,18 +446,15 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         try:
             q, v, inl = _fit_in_plane(P, geom, n_plane, horizontal, threshold_m=0.004)
         except ValueError as exc:
-            rejected.append(str(exc))
-            continue
+            return str(exc)
         if inl.sum() < MIN_POINTS_3D:
-            rejected.append(f"{int(inl.sum())} consistent 3D points")
-            continue
+            return f"{int(inl.sum())} consistent 3D points"
         # A face is one surface: a good part of its points (RobustParams.
         # min_inlier_frac) agree with the line. A band whose points scatter
         # over depth (a "pair" of unrelated edges with the slab between
         # them) is not a member, whatever its width.
         if inl.sum() < params.min_inlier_frac * len(P):
-            rejected.append(f"only {int(inl.sum())} of {len(P)} face points on one line")
-            continue
+            return f"only {int(inl.sum())} of {len(P)} face points on one line"
         # The width prior kept the coarse search off the depths a face this
         # wide in px cannot be at. A band that matches BETTER farther away
         # (a shadow or a mark on the slab, whose true depth makes it far
@@ -497,10 +463,95 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             far = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm,
                              (prm.min_disparity_px, d_lo), excl, coarse_only=True)
             if far.coarse_zncc > bm.coarse_zncc:
-                rejected.append(f"the band matches better farther than its width allows (ZNCC "
-                                f"{far.coarse_zncc:.2f} at {far.coarse_disparity:.0f} px, {bm.coarse_zncc:.2f} "
-                                f"at {bm.coarse_disparity:.0f} px)")
-                continue
+                return (f"the band matches better farther than its width allows (ZNCC {far.coarse_zncc:.2f} at "
+                        f"{far.coarse_disparity:.0f} px, {bm.coarse_zncc:.2f} at {bm.coarse_disparity:.0f} px)")
+        return q, v, inl, P, seg, source
+
+    best_dist = np.inf
+    # The None marks where tier 2 joins the queue (found only when needed).
+    queue = [(0, p) for p in clean] + [(1, p) for p in rest] + [(2, None)]
+    tried = [0, 0, 0]
+    for tier, rp in queue:
+        if rp is None:
+            if verified:
+                break
+            if partners is None:
+                partners = find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
+            queue.extend((2, p) for p in partners)
+            # Their edges' second refinement (below) in one batch: the
+            # candidates are tried nearest first, so these are the ones that
+            # can be (a failing view tries them all).
+            first = partners[:params.max_candidates]
+            both = [e for p in first for e in (p.a, p.b)]
+            done = refine_edges(both, gxl, gyl, params, [_overlap_on(e, p) for p in first for e in (p.a, p.b)])
+            refined_pair = {id(p): (done[2 * i], done[2 * i + 1]) for i, p in enumerate(first)}
+            # And their pairs in one call (with two edges the "nothing between"
+            # test has nothing to test: the pairs of [a1, b1, a2, b2, ...]
+            # without it, (a_i, b_i) picked out, are those of each [a_i, b_i]).
+            two = [e for ab in refined_pair.values() if None not in ab for e in ab]
+            got = {(id(q.a), id(q.b)): q for q in find_pairs(two, params_refined, between_test=False)}
+            repaired = {k: got.get((id(ab[0]), id(ab[1]))) for k, ab in refined_pair.items() if None not in ab}
+            continue
+        if tried[tier] >= params.max_candidates:
+            continue
+        dist_c = rp.distance_to(centre)
+        if dist_c > best_dist + params.ambiguity_px:
+            if tier == 0:
+                continue  # further clean pairs cannot win; the other tier may be nearer
+            break
+        if tier == 1 and verified:
+            break  # a clean pair was verified: no need for the rest
+        tried[tier] += 1
+        # Second, full-density refinement of the two edges over the pair's overlap.
+        if id(rp) in refined_pair:
+            a, b = refined_pair[id(rp)]
+        else:
+            a, b = refine_edges([rp.a, rp.b], gxl, gyl, params, [_overlap_on(rp.a, rp), _overlap_on(rp.b, rp)])
+        if a is None or b is None:
+            rejected.append("edge refinement failed")
+            continue
+        if id(rp) in repaired:
+            rp = repaired[id(rp)]
+        else:
+            rr_ = find_pairs([a, b], params_refined, between_test=False)
+            rp = rr_[0] if rr_ else None
+        if rp is None:
+            rejected.append("refined edges no longer a pair")
+            continue
+        # 1. The whole band, face and both edges (+1.5 px: the blurred edge
+        # profile), against the right image: is this a surface that matches
+        # (a member face does, a pair of unrelated edges does not), and at
+        # what disparity. Prior from the width: d = B * width_px / W for a face
+        # seen square on; foreshortening only narrows it (lower bound 0.8).
+        half = 0.5 * rp.width_px + 1.5
+        d_lo = max(prm.min_disparity_px, BAND_PRIOR[0] * geom.B * rp.width_px / max(widths))
+        d_hi = min(prm.max_disparity_px, BAND_PRIOR[1] * geom.B * rp.width_px / min(widths))
+        excl = params.screw_strip_frac * rp.width_px
+        bm = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm, (d_lo, d_hi), excl,
+                        coarse_only=True)
+        if not (bm.coarse_zncc >= params.min_band_zncc):
+            rejected.append(f"the band matches the right image poorly (ZNCC {bm.coarse_zncc:.2f})")
+            continue
+        # 2. A member hangs below what is beside it (its own sides, the
+        # channels, the slab): beside at least one of its edges the view goes
+        # farther. A shadow or a mark on the slab has the slab on both sides.
+        # This needs only the band's coarse disparity, so it comes before the
+        # face's own match: a band that fails it is never the member, and its
+        # face is measured (``_surface``) only when a member is found, where
+        # its height may still be the lowest surface (the end). In a view with
+        # no member that is most of the face matches saved (benchmark pair 3:
+        # four of its five).
+        relief = _relief(rp, bm, half)
+        if not relief or max(relief) < params.min_relief_px:
+            rejected.append("nothing beside the band is farther than it"
+                            + (f" ({max(relief):.0f} px)" if relief else " (neither side matches)"))
+            deferred.append((rp, bm, half, d_lo, excl))
+            continue
+        got = _surface(rp, bm, half, d_lo, excl)
+        if isinstance(got, str):
+            rejected.append(got)
+            continue
+        q, v, inl, P, seg, source = got
         # What passed so far is a surface measured at this height, member or
         # not (a joist's face paired at a wrong width, the slab beside a
         # shadow): the member hangs lowest, so no candidate far above it is
@@ -518,28 +569,17 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if not np.isfinite(w_m) or min(rel) > 0:
             rejected.append(f"face width {w_m * 1e3:.1f} mm is not a member's")
             continue
-        # A member hangs below what is beside it (its own sides, the channels,
-        # the slab): beside at least one of its edges the view goes farther.
-        # A shadow or a mark on the slab has the slab on both sides.
-        cn_ = np.array([-rp.centre_d[1], rp.centre_d[0]])
-        hs = 0.25 * rp.width_px + 1.0
-        relief = []
-        for sgn in (1.0, -1.0):
-            side = match_band(fl, fr, None, None, rp.centre_p + sgn * (half + 1.0 + hs) * cn_, rp.centre_d,
-                              rp.overlap, hs, prm, (prm.min_disparity_px, bm.coarse_disparity + 2.0), 0.0,
-                              coarse_only=True)
-            if side.coarse_zncc >= params.min_band_zncc:
-                relief.append(bm.coarse_disparity - side.coarse_disparity)
-                if relief[-1] >= params.min_relief_px:
-                    break  # one side farther is enough (the other is searched only when this one is not)
-        if not relief or max(relief) < params.min_relief_px:
-            rejected.append("nothing beside the band is farther than it"
-                            + (f" ({max(relief):.0f} px)" if relief else " (neither side matches)"))
-            continue
         res = float(np.sqrt(np.mean(np.linalg.norm((P[inl] - q) - np.outer((P[inl] - q) @ v, v), axis=1) ** 2)))
         verified.append(dict(pair=rp, a=a, b=b, q=q, v=v, inl=inl, w_m=w_m, res=res, dist=dist_c, seg=seg,
                              n_pts=int(inl.sum()), bm=bm, source=source))
         best_dist = min(best_dist, dist_c)
+    if verified:
+        # The bands set aside by the relief test are surfaces too where their
+        # face measures as one (a joist's face paired with an edge beside it).
+        for args in deferred:
+            got = _surface(*args)
+            if not isinstance(got, str):
+                surfaces_z.append(float(got[0][2]))
     timings["stereo"] = (time.perf_counter() - t) * 1e3
     if not verified:
         why = "; ".join(sorted(set(rejected))) or "no candidate near the centre"

@@ -349,7 +349,8 @@ class EdgeLine:
 
     def endpoints(self) -> np.ndarray:
         """(2, 2) end points, px."""
-        return np.stack([self.p + self.s0 * self.d, self.p + self.s1 * self.d])
+        # p + s d for s = s0, s1 (the values of stacking the two, in one expression).
+        return self.p + np.array([[self.s0], [self.s1]]) * self.d
 
     def offset(self, pts: np.ndarray) -> np.ndarray:
         """Signed distance of ``pts`` (N, 2) along the normal ``n``, px."""
@@ -453,21 +454,36 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
     lines = raw.reshape(-1, 2).astype(float)[: params.max_hough_lines]
     # Non-maximum suppression: OpenCV sorts by votes; drop a line within
     # 1.5 px and 1 deg of a stronger one (the accumulator's spread).
-    # Greedy, strongest first; each kept line suppresses all weaker ones
-    # near it in one vector test (the same float operations as pairwise).
-    kept: list[np.ndarray] = []
-    suppressed = np.zeros(len(lines), dtype=bool)
+    # Greedy, strongest first, in blocks of lines: which lines of a block
+    # suppress which in one matrix test (the same float operations as
+    # pairwise), the greedy pass over it in Python; the lines kept before
+    # the block suppress in it too. The first block usually holds all
+    # max_seeds lines kept.
     rhos, ths = lines[:, 0], lines[:, 1]
-    i = 0
-    while i < len(lines) and len(kept) < params.max_seeds:
-        k0, k1 = rhos[i], ths[i]
-        kept.append(lines[i].copy())
-        rest_r, rest_t = rhos[i + 1:], ths[i + 1:]
-        dth = np.abs(((rest_t - k1) + np.pi / 2) % np.pi - np.pi / 2)
-        r2 = np.where(np.abs(rest_t - k1) < np.pi / 2, rest_r, -rest_r)
-        suppressed[i + 1:] |= (dth < np.deg2rad(1.0)) & (np.abs(r2 - k0) < 1.5)
-        nxt = np.flatnonzero(~suppressed[i + 1:])
-        i = i + 1 + int(nxt[0]) if len(nxt) else len(lines)
+
+    def suppresses(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(len(a), len(b)): line a[i] suppresses line b[j] (indices into ``lines``)."""
+        dt = ths[b][None, :] - ths[a][:, None]
+        dth = np.abs((dt + np.pi / 2) % np.pi - np.pi / 2)
+        r2 = np.where(np.abs(dt) < np.pi / 2, rhos[b][None, :], -rhos[b][None, :])
+        return (dth < np.deg2rad(1.0)) & (np.abs(r2 - rhos[a][:, None]) < 1.5)
+
+    kept_i: list[int] = []
+    block = 64
+    for b0 in range(0, len(lines), block):
+        if len(kept_i) >= params.max_seeds:
+            break
+        idx = np.arange(b0, min(b0 + block, len(lines)))
+        sup = suppresses(np.array(kept_i, dtype=int), idx).any(axis=0) if kept_i else np.zeros(len(idx), bool)
+        within = suppresses(idx, idx)
+        for j in range(len(idx)):
+            if sup[j]:
+                continue
+            kept_i.append(int(idx[j]))
+            if len(kept_i) >= params.max_seeds:
+                break
+            sup |= within[j] & (np.arange(len(idx)) > j)
+    kept: list[np.ndarray] = [lines[i].copy() for i in kept_i]
     if near is not None and kept:
         (cu, cv), rad = near
         kept = [k for k in kept if abs(k[0] - (cu * np.cos(k[1]) + cv * np.sin(k[1]))) <= rad]
@@ -672,14 +688,13 @@ def _fit_edge_profiles(edges: list[EdgeLine], params: RobustParams, g: np.ndarra
 
 
 def _grid_points(base: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    """``base + offset`` (broadcast, float64 arithmetic) written straight into float32, for sampling.
+    """``base + offset`` (broadcast, float64 arithmetic) cast to float32, for sampling.
 
-    The float32 values :func:`sample_image` would cast the float64 sum to,
-    without the float64 array in between.
+    The float32 values :func:`sample_image` would cast the float64 sum to
+    (a contiguous sum, then the cast: faster than a casting, broadcast ufunc
+    output).
     """
-    out = np.empty(np.broadcast_shapes(base.shape, offset.shape), np.float32)
-    np.add(base, offset, out=out)
-    return out
+    return (base + offset).astype(np.float32)
 
 
 def _padded(gid: np.ndarray, G: int, *vals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -907,18 +922,49 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams(),
     # One face holds no other long edge between its two (a double joist at
     # most its seam): a "pair" of edges of two different members encloses
     # theirs. (pairs, edges) at once.
-    par = np.abs(CD @ ED.T) >= cos_tol
+    others = np.ones((len(I), len(edges)), dtype=bool)
     k = np.arange(len(I))
-    par[k, I] = False
-    par[k, J] = False
-    off = EP @ CN.T - np.sum(CP * CN, axis=1)  # (edges, pairs)
-    se = np.sort(np.einsum("kej,pj->pke", EE, CD) - np.sum(CP * CD, axis=1)[:, None, None], axis=2)
-    ov = np.minimum(HI[:, None], se[:, :, 1]) - np.maximum(LO[:, None], se[:, :, 0])
-    inside = np.sum(par & (np.abs(off.T) < 0.5 * W[:, None] - 1.5) & (ov > 0.3 * (HI - LO)[:, None]), axis=1)
+    others[k, I] = False
+    others[k, J] = False
+    inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, others)
     for q in np.flatnonzero(inside <= 1):
         out.append(Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
                         float(ang[q])))
     return out
+
+
+def _edges_inside(CD: np.ndarray, CP: np.ndarray, W: np.ndarray, LO: np.ndarray, HI: np.ndarray, ED: np.ndarray,
+                  EP: np.ndarray, EE: np.ndarray, cos_tol: float, among: np.ndarray) -> np.ndarray:
+    """How many long edges lie inside each pair's band (the "nothing between" test of :func:`find_pairs`).
+
+    An edge is inside a pair when it is parallel to the pair's centre line
+    (``cos_tol``), its point is more than 1.5 px inside the band and it
+    overlaps 0.3 of the pair's overlap.
+
+    Parameters
+    ----------
+    CD, CP : ndarray, shape (P, 2)
+        The pairs' centre-line directions and points, px.
+    W, LO, HI : ndarray, shape (P,)
+        Their widths and overlaps (along ``CD`` from ``CP``), px.
+    ED, EP : ndarray, shape (E, 2)
+        The edges' directions and points, px.
+    EE : ndarray, shape (E, 2, 2)
+        The edges' end points, px.
+    cos_tol : float
+    among : ndarray of bool, shape (P, E)
+        Which edges are counted for each pair.
+
+    Returns
+    -------
+    ndarray of int, shape (P,)
+    """
+    CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
+    par = (np.abs(CD @ ED.T) >= cos_tol) & among
+    off = EP @ CN.T - np.sum(CP * CN, axis=1)  # (edges, pairs)
+    se = np.sort(np.einsum("kej,pj->pke", EE, CD) - np.sum(CP * CD, axis=1)[:, None, None], axis=2)
+    ov = np.minimum(HI[:, None], se[:, :, 1]) - np.maximum(LO[:, None], se[:, :, 0])
+    return np.sum(par & (np.abs(off.T) < 0.5 * W[:, None] - 1.5) & (ov > 0.3 * (HI - LO)[:, None]), axis=1)
 
 
 @dataclass
@@ -959,33 +1005,43 @@ def _zncc_rows(L: np.ndarray, R: np.ndarray) -> np.ndarray:
 def _shifted(P: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Points ``P`` (..., 2) moved by ``-d`` along u (``d`` broadcasts against ``P[..., 0]``), float32.
 
-    The values of ``P - [d, 0]`` cast to float32 (what :func:`sample_image`
-    samples at), without any float64 array in between.
+    The values of ``P - [d, 0]`` computed in float64 and cast to float32
+    (what :func:`sample_image` samples at).
     """
-    Q = np.empty(np.broadcast_shapes(P.shape[:-1], np.shape(d)) + (2,), np.float32)
-    np.subtract(P[..., 0], d, out=Q[..., 0])  # float64 arithmetic, rounded once into float32
-    Q[..., 1] = P[..., 1]
-    return Q
+    # float64 arithmetic, rounded once into float32 (contiguous arrays, then
+    # interleaved: faster than a strided, casting ufunc output).
+    u = (P[..., 0] - d).astype(np.float32)
+    return np.stack([u, np.broadcast_to(P[..., 1].astype(np.float32), u.shape)], axis=-1)
 
 
-def _zncc_batch(L: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """:func:`_zncc_rows` of each template ``L[k]`` (K, M) against ``R[k]`` (K, N, M), at once: (K, N)."""
-    R = np.asarray(R, float)
+def _zncc_template(L: np.ndarray) -> tuple:
+    """The template's own part of :func:`_zncc_batch` for templates ``L`` (K, M): computed once where the
+    same templates meet two sets of shifts (the coarse search's two passes)."""
     fL = np.isfinite(L)
-    fR = np.isfinite(R)
-    if fR.all():
-        # Nothing missing on the right (the usual case): the template's own
-        # sums once per template, not once per shift (the same values).
-        Lz = np.where(fL, L, 0.0)
-        n = np.broadcast_to(fL.sum(1).astype(float)[:, None], R.shape[:2])
-        sL, sLL = Lz.sum(1)[:, None], (Lz * Lz).sum(1)[:, None]
-        Rz = R if fL.all() else np.where(fL[:, None, :], R, 0.0)
+    Lz = np.where(fL, L, 0.0)
+    return fL, fL.sum(1), bool(fL.all()), Lz, Lz.sum(1)[:, None], (Lz * Lz).sum(1)[:, None]
+
+
+def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> np.ndarray:
+    """:func:`_zncc_rows` of each template ``L[k]`` (K, M) against ``R[k]`` (K, N, M), at once: (K, N).
+
+    ``template``: :func:`_zncc_template` of ``L``, when already computed."""
+    fL, nL, all_fL, Lz, sL, sLL = template if template is not None else _zncc_template(L)
+    # All of R finite (the usual case) is one sum finite: the samples are
+    # grey levels or NaN (outside the image), so no sum of them overflows.
+    all_fR = math.isfinite(float(np.sum(R)))
+    R = np.asarray(R, float)
+    if all_fR:
+        # Nothing missing on the right: the template's own sums once per
+        # template, not once per shift (the same values).
+        n = np.broadcast_to(nL.astype(float)[:, None], R.shape[:2])
+        Rz = R if all_fL else np.where(fL[:, None, :], R, 0.0)
         # Sums of products by einsum and BLAS, without (K, N, M) temporaries
         # (5x faster on the coarse search's 250k samples; they differ from
         # pairwise sums by ~1e-15 relative).
         sR, sRR, sLR = Rz.sum(2), np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
     else:
-        ok = fL[:, None, :] & fR
+        ok = fL[:, None, :] & np.isfinite(R)
         n = ok.sum(2).astype(float)
         Lz = np.where(ok, L[:, None, :], 0.0)
         Rz = np.where(ok, R, 0.0)
@@ -997,7 +1053,7 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray) -> np.ndarray:
         vL = sLL - sL * sL / n
         vR = sRR - sR * sR / n
         z = cov / np.sqrt(vL * vR)
-    z[(n < 0.5 * fL.sum(1)[:, None]) | (n < 10)] = np.nan
+    z[(n < 0.5 * nL[:, None]) | (n < 10)] = np.nan
     return z
 
 
@@ -1079,7 +1135,8 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         SC = np.stack(secs)
         Pc_all = (centre_p + SC[:, :, None, None] * centre_d + r[None, None, :, None] * cn).reshape(nsec, -1, 2)
         Lc_all = sample_image(left, Pc_all)
-        z_all = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds1[None, :, None])))
+        tmpl = _zncc_template(Lc_all)
+        z_all = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds1[None, :, None])), tmpl)
     else:
         z_all = None
     if z_all is not None and step > 1:
@@ -1089,7 +1146,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         fin1 = np.isfinite(z_all).any(axis=1)
         c1 = ds1[np.argmax(np.where(np.isnan(z_all), -np.inf, z_all), axis=1)]
         ds2 = np.clip(c1[:, None] + np.arange(1 - step, step)[None, :], ds[0], ds[-1])
-        z2 = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds2[:, :, None])))
+        z2 = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds2[:, :, None])), tmpl)
         k2 = np.argmax(np.where(np.isnan(z2), -np.inf, z2), axis=1)
         hit = fin1 & np.isfinite(z2).any(axis=1)
         rows = np.arange(nsec)
@@ -1118,12 +1175,14 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
             else:
                 sec_d.append(np.nan)
                 sec_z.append(np.nan)
-    sec_d, sec_z = np.array(sec_d), np.array(sec_z)
+    sec_d, sec_z = np.array(sec_d, float), np.array(sec_z, float)
     if not np.any(np.isfinite(sec_z)):
         return empty
-    coarse_z = float(np.nanmedian(sec_z))
-    good_sec = np.isfinite(sec_z) & (sec_z >= params.min_band_zncc)
-    coarse = float(np.median(sec_d[good_sec])) if good_sec.any() else float(np.nanmedian(sec_d))
+    # The medians of the finite values (np.nanmedian's, without its overhead).
+    fin = np.isfinite(sec_z)
+    coarse_z = float(_median(sec_z[fin]))
+    good_sec = fin & (sec_z >= params.min_band_zncc)
+    coarse = float(_median(sec_d[good_sec] if good_sec.any() else sec_d[np.isfinite(sec_d)]))
     if coarse_z < params.min_band_zncc:
         return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
                          extras={"sigma": np.zeros(0), "aperture": np.zeros(0)})
@@ -1470,19 +1529,26 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
             with_partners.append(e)
             owner.update((id(u), id(e)) for u in partners)
     pairs0 = find_pairs(group, params, between_test=False)
-    for e in with_partners:
-        par = [u for u in edges if u is not e and abs(u.d @ e.d) >= cos_tol]
-        for p0 in pairs0:
-            if p0.a is not e or owner.get(id(p0.b)) != id(e):
-                continue  # two partners, or edges searched apart
-            pe = p0.b
-            cn = np.array([-p0.centre_d[1], p0.centre_d[0]])
-            between = [u for u in par if abs((u.p - p0.centre_p) @ cn) < 0.5 * p0.width_px - 1.5]
-            # With nothing between, the test passes and the pair is p0.
-            for p in (find_pairs([e, pe] + between, params) if between else [p0]):
-                if ({id(p.a), id(p.b)} == {id(e), id(pe)} and p.distance_to(centre) <= max_dist_px
-                        and not _repeats(p)):
-                    out.append(p)
+    # Each pair of an edge e and one of its partners, in the order of pairs0;
+    # the edges its "nothing between" test counts: the other Hough edges
+    # parallel to e whose point is inside its band (find_pairs' test of the
+    # pair among [e, partner, those edges], all pairs in one array pass).
+    cand = [p0 for e in with_partners for p0 in pairs0 if p0.a is e and owner.get(id(p0.b)) == id(e)]
+    if cand and edges:
+        EP, ED = np.array([u.p for u in edges]), np.array([u.d for u in edges])
+        EE = np.array([u.endpoints() for u in edges])
+        CD, CP = np.array([p.centre_d for p in cand]), np.array([p.centre_p for p in cand])
+        W = np.array([p.width_px for p in cand])
+        LO, HI = np.array([p.overlap for p in cand]).T
+        own = np.array([[u is p.a for u in edges] for p in cand])
+        AD = np.array([p.a.d for p in cand])
+        CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
+        between = (~own & (np.abs(AD @ ED.T) >= cos_tol)
+                   & (np.abs(np.einsum("pej,pj->pe", EP[None, :, :] - CP[:, None, :], CN)) < 0.5 * W[:, None] - 1.5))
+        inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, between)
+        for p, n_in in zip(cand, inside):
+            if n_in <= 1 and p.distance_to(centre) <= max_dist_px and not _repeats(p):
+                out.append(p)
     out.sort(key=lambda p: p.distance_to(centre))
     return out
 

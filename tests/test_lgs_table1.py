@@ -1,7 +1,6 @@
 """Never a made-up line: Table 1's "found" includes the height, and the locator
 refuses a member-like band high above a surface it measured near the centre."""
 
-import numpy as np
 import pytest
 
 from screwsight.evaluate.table1 import (WRONG_HEIGHT_M, capture_run, classify, format_markdown, summarise)

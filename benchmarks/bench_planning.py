@@ -32,11 +32,12 @@ def _best_of(fn, repeats: int = 3) -> float:
 def main() -> None:
     from scipy.optimize import least_squares
 
+    from screwsight.member import MemberEstimate
     from screwsight.planning.ik import PA10Arm, rotation_error_rad
-    from screwsight.planning.trajectory import Member, plan_pass
+    from screwsight.planning.trajectory import plan_pass
 
     arm = PA10Arm(dof=7)
-    member = Member(np.array([0.0, 0.0, 1.5]), np.array([1.0, 0.0, 0.0]), 0.025)
+    member = MemberEstimate(np.array([0.0, 0.0, 1.5]), np.array([1.0, 0.0, 0.0]), 0.025)
     plan = plan_pass(member, arm)
     targets = plan.waypoints
     n = len(targets)

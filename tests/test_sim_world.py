@@ -246,3 +246,23 @@ def test_world_rejects_a_non_rigid_pose(sim_world):
     # and still works after
     T = look_up_pose(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
     assert sim_world.capture(T).left.shape == (480, 640, 3)
+
+
+def test_world_renders_headless_when_the_planner_imported_mujoco_first():
+    """MuJoCo picks its GL platform at its first import: the planner (kinematics only) must not leave it unset."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np\n"
+            "from screwsight.planning import PA10Arm\n"
+            "PA10Arm()\n"
+            "from screwsight.sim.scene import generate_scene\n"
+            "from screwsight.sim.world import World\n"
+            "w = World(generate_scene('default'), lighting='morning')\n"
+            "print(w.capture(np.eye(4)).left.shape)\n"
+            "w.close()\n")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-500:]
+    assert out.stdout.strip() == "(480, 640, 3)"

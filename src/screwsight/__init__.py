@@ -11,5 +11,12 @@ Subpackages, one concern each:
 - :mod:`screwsight.evaluate`  metrics and the paper's experiments
 """
 
+import os
+
+# MuJoCo picks its GL platform when it is first imported, and several
+# subpackages import it (the planner's kinematics, the simulator): headless
+# EGL unless the user chose, set before any of them can load it.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 __version__ = "0.1.0"
 __all__ = ["__version__"]

@@ -13,8 +13,4 @@ Submodules (import them directly; MuJoCo is only loaded by :mod:`.world`):
 See ``docs/sim.md``.
 """
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 __all__: list[str] = []

@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,8 +20,6 @@ from .scene import Scene
 from .sensor import LensMap, SensorModel, ideal_canvas
 
 __all__ = ["World", "Capture", "project_in_view"]
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: Rotation from the optical frame (z forward, y down) to MuJoCo's camera frame (-z forward, y up).
 R_OPT_MJCAM = np.diag([1.0, -1.0, -1.0])

@@ -296,3 +296,137 @@ def test_coarse_band_search_is_the_section_by_section_search():
     # The true disparity, where the range holds it.
     bm = match_band(left, right, None, None, cp, cd, (-110.0, 110.0), 6.0, p, (12.0, 31.0), coarse_only=True)
     assert bm.coarse_disparity == 20.0 and bm.coarse_zncc > 0.95
+
+
+def test_zncc_with_samples_missing_on_either_side_is_the_direct_one():
+    """The ZNCC of templates against shifted rows where samples are missing
+    (NaN: outside the image) on the template's side, the right's or both is
+    the correlation over the samples finite on both sides, row by row; a row
+    with fewer than half the template's samples is NaN."""
+    from screwsight.lgs.robust import _zncc_batch
+
+    rng = np.random.default_rng(7)
+    K, N, M = 3, 5, 60
+    L = rng.normal(100, 20, (K, M))
+    R = L[:, None, :] * rng.uniform(0.5, 2.0, (K, N, 1)) + rng.normal(0, 10, (K, N, M))
+    L[0, :7] = np.nan
+    R[1, 2, 10:25] = np.nan
+    R[2, 4, :40] = np.nan  # 20 of 60 left: under half
+    z = _zncc_batch(L, R)
+    for k in range(K):
+        for j in range(N):
+            ok = np.isfinite(L[k]) & np.isfinite(R[k, j])
+            if ok.sum() < 0.5 * np.isfinite(L[k]).sum():
+                assert np.isnan(z[k, j])
+                continue
+            a, b = L[k, ok] - L[k, ok].mean(), R[k, j, ok] - R[k, j, ok].mean()
+            assert z[k, j] == pytest.approx((a @ b) / np.sqrt((a @ a) * (b @ b)), abs=1e-12)
+    assert np.isnan(z[2, 4])
+
+
+def test_band_match_gives_up_below_a_disparity_no_chunk_can_reach():
+    """``match_band``'s ``give_up`` is told a disparity that no chunk it
+    accepts reaches: on a textured plane every accepted chunk is below it
+    (and near the plane's 20.3 px); answering True ends the match there,
+    with no disparities."""
+    import cv2
+
+    from screwsight.lgs.robust import match_band
+
+    rng = np.random.default_rng(3)
+    H, W, d0 = 240, 320, 20.3
+    tex = cv2.GaussianBlur(rng.normal(128, 40, (H, W + 80)).astype(np.float32), (0, 0), 1.5)
+    left = np.ascontiguousarray(tex[:, 40:40 + W])
+    xs = np.arange(W, dtype=np.float32)[None, :] + 40 + d0
+    right = cv2.remap(tex, np.broadcast_to(xs, (H, W)).astype(np.float32),
+                      np.broadcast_to(np.arange(H, dtype=np.float32)[:, None], (H, W)).astype(np.float32),
+                      cv2.INTER_LINEAR)
+    rgx, rgy = cv2.Sobel(right, cv2.CV_32F, 1, 0, ksize=3, scale=0.125), cv2.Sobel(right, cv2.CV_32F, 0, 1,
+                                                                                    ksize=3, scale=0.125)
+    p = RobustParams()
+    cp, cd = np.array([170.0, 120.0]), np.array([np.cos(0.4), np.sin(0.4)])
+    told = []
+    bm = match_band(left, right, rgx, rgy, cp, cd, (-110.0, 110.0), 6.0, p, (12.0, 31.0),
+                    give_up=lambda ends, d: told.append((ends, d)) or False)
+    ok = np.isfinite(bm.disparity)
+    assert len(told) == 1 and ok.sum() >= 3
+    ends, dmax = told[0]
+    assert ends.shape == (len(bm.disparity), 2, 2) and dmax.shape == (len(bm.disparity),)
+    assert np.all(bm.disparity[ok] < dmax[ok])
+    assert np.all(np.abs(bm.disparity[ok] - d0) < 0.1)
+    # The bound is the chunks' search reach (4 px) plus the 1.5 px a chunk may move, not a loose one.
+    assert np.all(dmax <= d0 + 1.0 + p.chunk_search_px + 1.5)
+    # Each chunk's point lies on its stretch of the centre line, between its ends.
+    for (e0, e1), q in zip(ends, bm.uv):
+        t = (q - e0) @ (e1 - e0) / ((e1 - e0) @ (e1 - e0))
+        assert -1e-9 <= t <= 1 + 1e-9 and np.linalg.norm(e0 + t * (e1 - e0) - q) < 1e-9
+    cut = match_band(left, right, rgx, rgy, cp, cd, (-110.0, 110.0), 6.0, p, (12.0, 31.0),
+                     give_up=lambda ends, d: True)
+    assert cut.extras["given_up"] and len(cut.disparity) == 0 and cut.coarse_disparity == bm.coarse_disparity
+
+
+def test_a_band_set_aside_far_above_the_member_is_not_matched(monkeypatch):
+    """A 25 mm strip flush with the slab, 0.12 m above a joist and nearer the
+    image centre: refused by the relief test first, it is measured as a
+    surface only if it could be below the joist's face less the 30 mm
+    margin, which its stereo search cannot reach (its face and edge matches
+    give up after their coarse stage). The joist is found with the same line
+    as when the strip is measured in full."""
+    import screwsight.lgs.locate as loc
+
+    rig = bumblebee2_rig()
+    # Looking straight up: the strip's depth is the same along it (tilted, its
+    # far end's stereo search reaches below the joist's face and it is measured).
+    T = camera_below([0.0, 0.0, Z_FACE], 1.0, tilt_deg=0.0, yaw_deg=10.0)
+    zs = Z_FACE + 0.12 - 1e-4
+    joist = ([-1.0, 0.04, Z_FACE], [1.0, 0.04, Z_FACE], 0.025, 190)
+    strip = ([-1.0, -0.005, zs], [1.0, -0.005, zs], 0.025, 200)
+    L, R = render_pair(rig, T, [joist, strip], z_face=Z_FACE, seed=5, face_texture=30.0)
+    calls = []
+    match_band = loc.match_band
+
+    def recording(*a, **kw):
+        out = match_band(*a, **kw)
+        calls.append((kw.get("give_up") is not None, bool(out.extras.get("given_up"))))
+        return out
+
+    monkeypatch.setattr(loc, "match_band", recording)
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member(joist[0], joist[1]), T, horizontal=True)
+    assert e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    # The strip's face and its edges' band (the face's fallback) both gave up.
+    assert sum(given for _, given in calls) == 2, calls
+    # Measured in full (never giving up), the strip changes nothing.
+    monkeypatch.setattr(loc, "_above_at", lambda *a: False)
+    calls.clear()
+    full = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert not any(given for _, given in calls)
+    assert np.array_equal(full.member.point, res.member.point) and full.member.width_m == res.member.width_m
+
+
+def test_above_at_bounds_the_heights_of_a_segment_below_a_disparity():
+    """``_above_at``: every point of an image segment at any disparity under
+    ``d`` is above ``z`` exactly when both ends at ``d`` are (the camera looks
+    up; height rises with distance along each ray and is linear along the
+    segment at one disparity)."""
+    from screwsight.lgs.locate import _above_at, _Geometry
+
+    rig = bumblebee2_rig()
+    T = camera_below([0.0, 0.0, Z_FACE], 1.0, tilt_deg=8.0, yaw_deg=25.0, roll_axis=0.4)
+    geom = _Geometry(rig, T)
+    seg = np.array([[100.0, 60.0], [540.0, 420.0]])
+    d = 50.0
+    zmin = geom.points(seg, np.full(2, d))[:, 2].min()
+    assert _above_at(geom, zmin - 0.01, seg[None], [d]) and not _above_at(geom, zmin + 0.01, seg[None], [d])
+    # Several segments: all of them must be above.
+    far = np.array([[300.0, 200.0], [340.0, 240.0]])
+    assert not _above_at(geom, zmin - 0.01, np.stack([far, seg]), [d, 80.0])
+    t = np.linspace(0, 1, 50)[:, None]
+    uv = seg[0] + t * (seg[1] - seg[0])
+    for dd in (49.9, 45.0, 30.0, 5.0):
+        assert np.all(geom.points(uv, np.full(len(uv), dd))[:, 2] > zmin - 1e-9)
+    # A camera looking down sees nothing "from below": never given up.
+    T_down = T.copy()
+    T_down[:3, :3] = T[:3, :3] @ np.diag([1.0, -1.0, -1.0])
+    assert not _above_at(_Geometry(rig, T_down), -10.0, seg[None], [d])

@@ -14,6 +14,7 @@ ground truth's ``start``/``end``.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -408,10 +409,15 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                     break  # one side farther is enough (the other is searched only when this one is not)
         return relief
 
-    def _surface(rp, bm, half: float, d_lo: float, excl: float):
+    def _surface(rp, bm, half: float, d_lo: float, excl: float, z_above: float | None = None):
         """The band's face measured as one surface: ``(q, v, inl, P, seg, source)`` (its 3D line, the
         inliers of its points ``P`` (N, 3) in ``base``, the 2D centre segment, ``face`` or ``edges``), or
-        why it is not one (str)."""
+        why it is not one (str).
+
+        ``z_above`` (base z, m): only a surface below this height is wanted; a band whose stereo search
+        cannot reach a disparity that near is not measured (the reason says so)."""
+        seg = rp.centre_segment()
+        give_up = None if z_above is None else functools.partial(_above_at, geom, z_above)
         # The depth itself from the face's inside only: the long edges of a
         # rolled steel profile are its bends, whose outline moves with the
         # viewpoint (by about 1 px of disparity between the two cameras in
@@ -419,21 +425,38 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         # not. The screw heads are masked where they are (they hang below
         # the face), with their blurred halo.
         source = "face"
-        bi = None
-        if 0.5 * rp.width_px - params.edge_margin_px > 1.0:
-            bi = match_band(fl2, fr2, gxr2, gyr2, rp.centre_p, rp.centre_d, rp.overlap,
-                            0.5 * rp.width_px - params.edge_margin_px, prm,
-                            (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), 0.0,
-                            head_radius_px=0.5 * params.screw_head_diameter_m * bm.coarse_disparity / geom.B)
-        if bi is not None and np.isfinite(bi.disparity).sum() >= MIN_POINTS_3D:
-            use = bi
-        else:
+        face = 0.5 * rp.width_px - params.edge_margin_px > 1.0
+
+        def face_match(stop):
+            return match_band(fl2, fr2, gxr2, gyr2, rp.centre_p, rp.centre_d, rp.overlap,
+                              0.5 * rp.width_px - params.edge_margin_px, prm,
+                              (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), 0.0,
+                              head_radius_px=0.5 * params.screw_head_diameter_m * bm.coarse_disparity / geom.B,
+                              give_up=stop)
+
+        def edges_match(stop):
             # No face texture (or no face inside at this distance): the
             # edges' disparity, biased as said, without the screws' strip;
             # the halo mask would take the edges themselves here.
             gxr, gyr = _right_grads()
-            use, source = match_band(fl, fr, gxr, gyr, rp.centre_p, rp.centre_d, rp.overlap, half, prm_edges,
-                                     (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), excl), "edges"
+            return match_band(fl, fr, gxr, gyr, rp.centre_p, rp.centre_d, rp.overlap, half, prm_edges,
+                              (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), excl, give_up=stop)
+
+        bi = face_match(give_up) if face else None
+        be = None
+        if bi is not None and bi.extras.get("given_up"):
+            # The face cannot reach below z_above; the edges band, used when
+            # the face gives too few points, must not either.
+            be = edges_match(give_up)
+            if be.extras.get("given_up"):
+                return f"no stereo point can be below {z_above:.3f} m"
+            bi = face_match(None)
+        if bi is not None and np.isfinite(bi.disparity).sum() >= MIN_POINTS_3D:
+            use = bi
+        else:
+            use, source = be if be is not None else edges_match(give_up), "edges"
+            if use.extras.get("given_up"):
+                return f"no stereo point can be below {z_above:.3f} m"
         ok = np.isfinite(use.disparity)
         uv3, d3 = use.uv[ok], use.disparity[ok]
         if len(d3) < MIN_POINTS_3D:
@@ -441,7 +464,6 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         P = geom.points(uv3, d3)
         finite = np.all(np.isfinite(P), axis=1)
         P = P[finite]
-        seg = rp.centre_segment()
         n_plane = geom.line_plane(seg)
         try:
             q, v, inl = _fit_in_plane(P, geom, n_plane, horizontal, threshold_m=0.004)
@@ -576,8 +598,12 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     if verified:
         # The bands set aside by the relief test are surfaces too where their
         # face measures as one (a joist's face paired with an edge beside it).
+        # Only one below every verified candidate's height less
+        # above_margin_m can change which of them stay (the end): a band
+        # whose stereo cannot reach that near is not measured.
+        z_need = max(c["q"][2] for c in verified) - params.above_margin_m
         for args in deferred:
-            got = _surface(*args)
+            got = _surface(*args, z_above=z_need)
             if not isinstance(got, str):
                 surfaces_z.append(float(got[0][2]))
     timings["stereo"] = (time.perf_counter() - t) * 1e3
@@ -627,6 +653,22 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                 [best["a"].residual_px, best["b"].residual_px], "disparity": best["bm"].coarse_disparity,
                 "depth_from": best["source"]},
     )
+
+
+def _above_at(geom: _Geometry, z_m: float, ends: np.ndarray, d_px: np.ndarray) -> bool:
+    """Whether every point of the image segments ``ends`` (K, 2, 2), rectified px, at any disparity below
+    its segment's ``d_px`` (K,) is above the height ``z_m`` (base z, m), by 1 um at least.
+
+    Along each pixel's ray the point rises with its distance (1 / disparity)
+    when the ray points up; at one disparity its height is linear along a
+    segment, so a segment's two ends at its ``d_px`` bound it from below.
+    Any end not seen from below (a ray pointing down or level) answers False.
+    """
+    ends = np.asarray(ends, float).reshape(-1, 2)
+    z = geom.points(ends, np.repeat(np.asarray(d_px, float), 2))[:, 2]
+    if not np.all(np.isfinite(z)):
+        return False
+    return bool(np.all(z > geom.c[2]) and z.min() > z_m + 1e-6)
 
 
 def _overlap_on(e, pr) -> tuple[float, float]:

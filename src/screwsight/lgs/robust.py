@@ -1008,10 +1008,16 @@ def _shifted(P: np.ndarray, d: np.ndarray) -> np.ndarray:
     The values of ``P - [d, 0]`` computed in float64 and cast to float32
     (what :func:`sample_image` samples at).
     """
-    # float64 arithmetic, rounded once into float32 (contiguous arrays, then
-    # interleaved: faster than a strided, casting ufunc output).
-    u = (P[..., 0] - d).astype(np.float32)
-    return np.stack([u, np.broadcast_to(P[..., 1].astype(np.float32), u.shape)], axis=-1)
+    # float64 arithmetic, rounded once into float32, written straight into
+    # the interleaved map (the float64 loop casts each result as it stores
+    # it: the same values as a float64 array cast afterwards, with neither
+    # that array nor a stacking copy: 3x faster on the face match's per-chunk
+    # maps, as fast on the coarse search's broadcast ones).
+    shape = np.broadcast_shapes(P.shape[:-1], np.shape(d))
+    out = np.empty(shape + (2,), np.float32)
+    np.subtract(P[..., 0], d, out=out[..., 0], casting="unsafe")
+    out[..., 1] = P[..., 1].astype(np.float32)
+    return out
 
 
 def _zncc_template(L: np.ndarray) -> tuple:
@@ -1041,13 +1047,19 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
         # pairwise sums by ~1e-15 relative).
         sR, sRR, sLR = Rz.sum(2), np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
     else:
+        # Some right samples missing (a shift past the image's side): the
+        # sums over the samples finite on both sides, the template's sums
+        # included. The template's count and sums per shift as one product
+        # of the mask with [1, L, L^2] (zero where the template is missing),
+        # the right's as above: no (K, N, M) copies of the template (a wide
+        # band's coarse search at large disparities 15.6 -> 11.4 ms; the sums
+        # in another order than the einsums they replace: equal to ~1e-15).
         ok = fL[:, None, :] & np.isfinite(R)
-        n = ok.sum(2).astype(float)
-        Lz = np.where(ok, L[:, None, :], 0.0)
         Rz = np.where(ok, R, 0.0)
-        sL, sR = Lz.sum(2), Rz.sum(2)
-        sLL, sRR, sLR = (np.einsum("knm,knm->kn", Lz, Lz), np.einsum("knm,knm->kn", Rz, Rz),
-                         np.einsum("knm,knm->kn", Lz, Rz))
+        T3 = np.stack([fL.astype(float), Lz, Lz * Lz], axis=2)  # (K, M, 3)
+        nLL = np.matmul(ok.astype(float), T3)  # (K, N, 3)
+        n, sL, sLL = nLL[..., 0], nLL[..., 1], nLL[..., 2]
+        sR, sRR, sLR = Rz.sum(2), np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
     with np.errstate(invalid="ignore", divide="ignore"):
         cov = sLR - sL * sR / n
         vL = sLL - sL * sL / n
@@ -1062,7 +1074,8 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
                centre_d: np.ndarray, s_range: tuple[float, float], half_width_px: float,
                params: RobustParams = RobustParams(), d_range: tuple[float, float] | None = None,
                exclude_centre_px: float = 0.0, coarse_only: bool = False,
-               head_radius_px: float = 0.0) -> BandMatch:
+               head_radius_px: float = 0.0,
+               give_up: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> BandMatch:
     """Disparity along a band of the rectified pair.
 
     1. Coarse: ZNCC of the whole band (every 4th px along it) against the
@@ -1101,6 +1114,16 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         along the band and left out with their halo (:func:`_mask_heads`);
         0 (a band with its edges) leaves out the grey levels far from the
         band's median.
+    give_up : callable, optional
+        Called once the chunks' integer search ranges are known (after the
+        coarse stage) as ``give_up(ends, d_px)``: ``ends`` (K, 2, 2) the end
+        points of each chunk's stretch of the centre line (rectified left
+        px; a chunk's point lies between them) and ``d_px`` (K,) a disparity
+        it cannot be accepted at or above (each chunk is searched within
+        ``params.chunk_search_px`` of the sections' line and kept within
+        1.5 px of its integer start). True stops there, without chunk
+        disparities and with ``extras["given_up"]`` True: the locator's test
+        of whether a band can be nearer than some depth, without measuring it.
 
     Returns
     -------
@@ -1201,6 +1224,15 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     clen = (s1 - s0) / nchunk
     sf = np.arange(0.0, clen, 1.0)
     starts = s0 + clen * np.arange(nchunk)
+    # Each chunk's integer disparity is searched around the sections' line,
+    # and its subpixel one kept within reach_px of that start.
+    dk = np.arange(-params.chunk_search_px, params.chunk_search_px + 1e-9, 1.0)
+    pred = np.round(icpt + slope * (starts + 0.5 * clen))
+    reach_px = 1.5
+    if give_up is not None and give_up(
+            centre_p + np.stack([starts, starts + clen], axis=1)[:, :, None] * centre_d, pred + dk[-1] + reach_px):
+        return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
+                         extras={"sigma": np.zeros(0), "aperture": np.zeros(0), "given_up": True})
     S = starts[:, None] + sf[None, :]  # (K, n_s)
     P = centre_p + S[:, :, None, None] * centre_d + r[None, None, :, None] * cn  # (K, n_s, n_r, 2)
     P = P.reshape(nchunk, -1, 2)
@@ -1235,8 +1267,6 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     # over the whole range on every 2nd sample.
     Psub, Lsub = P[:, ::2], Lf[:, ::2]
     d_int = np.full(nchunk, np.nan)
-    dk = np.arange(-params.chunk_search_px, params.chunk_search_px + 1e-9, 1.0)
-    pred = np.round(icpt + slope * (starts + 0.5 * clen))
     shifts = pred[:, None] + dk[None, :]  # (K, nd)
     Qs = _shifted(Psub[:, None, :, :], shifts[:, :, None])
     Rk = sample_image(right, Qs)
@@ -1296,7 +1326,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
             a_, b_ = Lf[k, m] - Lf[k, m].mean(), Rv[k, m] - Rv[k, m].mean()
             den_ = np.sqrt((a_ @ a_) * (b_ @ b_))
             zncc[k] = (a_ @ b_) / den_ if den_ > 0 else np.nan
-    accept = good & (sigma < params.max_sigma_px) & (zncc >= params.min_zncc) & (np.abs(d - d_int) < 1.5)
+    accept = good & (sigma < params.max_sigma_px) & (zncc >= params.min_zncc) & (np.abs(d - d_int) < reach_px)
     # Where along the chunk the disparity was measured: the centroid of the
     # horizontal gradient energy (the chunk's middle for an edge, the screw
     # head where a head carries it); the disparity varies along the member.

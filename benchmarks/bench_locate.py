@@ -149,7 +149,7 @@ def main(repeats: int = 5) -> dict:
         breakdown = ", ".join(f"{k} {np.median(v):.1f}" for k, v in parts[method].items() if k != "total")
         print(f"locate {method:6s}: median wall {res[method]:6.1f} ms, CPU {res[method + '_cpu']:6.1f} ms per "
               f"640x480 pair on 1 core (max wall over pairs {max(per_pair[method]):.1f} ms; wall parts: {breakdown})")
-        print(f"  per pair (wall / CPU ms, status): "
+        print("  per pair (wall / CPU ms, status): "
               + ", ".join(f"{w:.1f}/{c:.1f} {st}" for w, c, st in zip(per_pair[method], per_cpu[method],
                                                                      status[method])))
     worst = max(per_cpu["robust"])

@@ -249,24 +249,29 @@ def test_a_band_refused_by_the_relief_test_is_still_a_surface_when_a_member_is_f
     gap = float(res.reason.split("candidates are ")[1].split(" m")[0])
     assert gap == pytest.approx(0.1, abs=0.01)
 
+def _textured_pair(H: int, W: int, d0: float) -> tuple[np.ndarray, np.ndarray]:
+    """A random smooth texture (float32) and its right view: each point ``d0`` px to the left, right(u - d0) = left(u)."""
+    import cv2
+
+    rng = np.random.default_rng(3)
+    tex = cv2.GaussianBlur(rng.normal(128, 40, (H, W + 80)).astype(np.float32), (0, 0), 1.5)
+    left = np.ascontiguousarray(tex[:, 40:40 + W])
+    xs = np.arange(W, dtype=np.float32)[None, :] + 40 + d0
+    right = cv2.remap(tex, np.broadcast_to(xs, (H, W)).astype(np.float32),
+                      np.broadcast_to(np.arange(H, dtype=np.float32)[:, None], (H, W)).astype(np.float32),
+                      cv2.INTER_LINEAR)
+    return left, right
+
+
 def test_coarse_band_search_is_the_section_by_section_search():
     """The coarse band search's second pass, all sections in one batch, gives
     each section's best disparity and ZNCC of the per-section search it
     replaced (the integers beside the first pass's best, within the range),
     also where the best is at an end of the range."""
-    import cv2
-
     from screwsight.lgs.robust import _shifted, _zncc_rows, match_band, sample_image
 
-    rng = np.random.default_rng(3)
     H, W, d0 = 240, 320, 20.3
-    tex = cv2.GaussianBlur(rng.normal(128, 40, (H, W + 80)).astype(np.float32), (0, 0), 1.5)
-    left = np.ascontiguousarray(tex[:, 40:40 + W])
-    # The right image sees each point d0 px to the left: right(u - d0) = left(u).
-    xs = np.arange(W, dtype=np.float32)[None, :] + 40 + d0
-    right = cv2.remap(tex, np.broadcast_to(xs, (H, W)).astype(np.float32),
-                      np.broadcast_to(np.arange(H, dtype=np.float32)[:, None], (H, W)).astype(np.float32),
-                      cv2.INTER_LINEAR)
+    left, right = _textured_pair(H, W, d0)
     p = RobustParams()
     cp, cd = np.array([170.0, 120.0]), np.array([np.cos(0.4), np.sin(0.4)])
     cn = np.array([-cd[1], cd[0]])
@@ -333,14 +338,8 @@ def test_band_match_gives_up_below_a_disparity_no_chunk_can_reach():
 
     from screwsight.lgs.robust import match_band
 
-    rng = np.random.default_rng(3)
     H, W, d0 = 240, 320, 20.3
-    tex = cv2.GaussianBlur(rng.normal(128, 40, (H, W + 80)).astype(np.float32), (0, 0), 1.5)
-    left = np.ascontiguousarray(tex[:, 40:40 + W])
-    xs = np.arange(W, dtype=np.float32)[None, :] + 40 + d0
-    right = cv2.remap(tex, np.broadcast_to(xs, (H, W)).astype(np.float32),
-                      np.broadcast_to(np.arange(H, dtype=np.float32)[:, None], (H, W)).astype(np.float32),
-                      cv2.INTER_LINEAR)
+    left, right = _textured_pair(H, W, d0)
     rgx, rgy = cv2.Sobel(right, cv2.CV_32F, 1, 0, ksize=3, scale=0.125), cv2.Sobel(right, cv2.CV_32F, 0, 1,
                                                                                     ksize=3, scale=0.125)
     p = RobustParams()

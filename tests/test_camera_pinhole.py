@@ -154,3 +154,17 @@ def test_round_trip_property(f: float, aspect: float, c: tuple, k: tuple, xyz: t
     p = np.array([[x * z, y * z, z]])  # normalised radius <= 0.5: before any fold of these models
     ray = cam.backproject(cam.project(p))
     np.testing.assert_allclose(ray * z, p, rtol=0, atol=1e-9 * max(1.0, z))
+
+
+def test_has_distortion_follows_the_coefficients_of_each_copy():
+    from screwsight.sim.camera import bumblebee2_rig
+
+    cam = bumblebee2_rig().left
+    assert cam.has_distortion
+    ideal = cam.with_(D=np.zeros(5))
+    assert not ideal.has_distortion and cam.has_distortion
+    # the coefficients cannot change under a camera: it reads them once
+    with pytest.raises(ValueError):
+        cam.D[0] = 0.0
+    uv = ideal.project(np.array([[0.1, -0.05, 1.0]]))
+    assert np.allclose(uv, [[cam.fx * 0.1 + cam.cx, cam.fy * -0.05 + cam.cy]], atol=1e-12)

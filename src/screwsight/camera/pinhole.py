@@ -140,6 +140,8 @@ class PinholeCamera:
         for k, v in fields.items():
             object.__setattr__(self, k, v)
         object.__setattr__(self, "name", str(self.name))
+        # Asked at every projection; the fields are frozen and their arrays read-only.
+        object.__setattr__(self, "_has_distortion", bool(np.any(self.D != 0)))
 
     # --- equality -------------------------------------------------------
     def __eq__(self, other: object) -> bool:
@@ -183,7 +185,8 @@ class PinholeCamera:
 
     @property
     def has_distortion(self) -> bool:
-        return bool(np.any(self.D != 0))
+        """Any distortion coefficient non-zero."""
+        return self._has_distortion
 
     def with_(self, **changes: object) -> PinholeCamera:
         """A copy with some fields replaced (``dataclasses.replace``).

@@ -141,3 +141,19 @@ def screwed_face_view(rig, z_face=2.0, **render_kw):
     render_kw = {"seed": 3, "face_level": 150, **render_kw}
     L, R = render_pair(rig, T, [(m.start, m.end, 0.025)], z_face=z_face, screws=screws, **render_kw)
     return m, T, L, R
+
+
+def assert_face_height_found(rig, member_gt, T, L, R) -> None:
+    """The robust locator measures a screwed face (:func:`screwed_face_view`) at the FACE's height, not the heads'.
+
+    Tolerance 1.5 mm in height: the face texture's disparity noise (about
+    0.05 px, 1 mm at 1 m) plus margin; 3 mm aside.
+    """
+    from screwsight.lgs import locate_member, member_errors
+
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.status == "ok", res.reason
+    assert res.extras["depth_from"] == "face"
+    e = member_errors(res.member, member_gt, T, horizontal=True)
+    assert abs(e["height_m"]) < 0.0015, e
+    assert e["lateral_m"] < 0.003

@@ -4,7 +4,7 @@ stereo-to-3D step on real images (Middlebury 2014 Motorcycle)."""
 import numpy as np
 import pytest
 
-from lgs_synth import camera_below, member, render_pair, screwed_face_view
+from lgs_synth import assert_face_height_found, camera_below, member, render_pair, screwed_face_view
 from screwsight.camera import PinholeCamera, StereoRig
 from screwsight.errors import ImageError, TransformError
 from screwsight.lgs import locate_member, member_errors
@@ -318,9 +318,4 @@ def test_screw_heads_below_the_face_do_not_pull_its_height(rig):
     third of the weight would be 3 mm low. Tolerance: 1.5 mm, the face
     texture's disparity noise (about 0.05 px, 1 mm) plus margin."""
     m, T, L, R = screwed_face_view(rig, z_face=Z_FACE, face_texture=60.0)
-    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
-    assert res.status == "ok", res.reason
-    assert res.extras["depth_from"] == "face"
-    e = member_errors(res.member, m, T, horizontal=True)
-    assert abs(e["height_m"]) < 0.0015, e
-    assert e["lateral_m"] < 0.003
+    assert_face_height_found(rig, m, T, L, R)

@@ -4,7 +4,7 @@ the partner of its other edge; screw heads masked under a lamp's falloff."""
 import numpy as np
 import pytest
 
-from lgs_synth import camera_below, member, render_pair, screwed_face_view
+from lgs_synth import assert_face_height_found, camera_below, member, render_pair, screwed_face_view
 from screwsight.lgs import locate_member, member_errors
 from screwsight.lgs.robust import (RobustParams, _gradients, _mask_heads, _running_median, find_edges, find_pairs,
                                    _partner_seeds, find_partner_edges, find_partner_pairs, refine_edge,
@@ -170,12 +170,7 @@ def test_faint_heads_under_a_lamps_falloff_do_not_pull_the_height():
     rig = bumblebee2_rig()
     m, T, L, R = screwed_face_view(rig, z_face=Z_FACE, face_texture=40.0, face_shading=(0.3, 1.0),
                                    screw_levels=(225.0, 90.0))
-    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
-    assert res.status == "ok", res.reason
-    assert res.extras["depth_from"] == "face"
-    e = member_errors(res.member, m, T, horizontal=True)
-    assert abs(e["height_m"]) < 0.0015, e
-    assert e["lateral_m"] < 0.003
+    assert_face_height_found(rig, m, T, L, R)
 
 
 @pytest.mark.slow

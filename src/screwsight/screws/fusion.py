@@ -72,9 +72,7 @@ class Observation:
     def ray(self, camera: object) -> tuple[np.ndarray, np.ndarray]:
         """The candidate's viewing ray in ``base``: camera centre (3,) and direction (3,) (computed once)."""
         if self._ray is None:
-            T = np.asarray(self.T_base_camera, dtype=float)
-            d = camera.backproject(np.array([[self.candidate.u, self.candidate.v]]), distorted=True)[0]
-            self._ray = (T[:3, 3].copy(), T[:3, :3] @ d)
+            _set_rays([self], camera)
         return self._ray
 
 

@@ -100,6 +100,30 @@ def test_pixels_beyond_the_fold_have_no_ray() -> None:
     assert np.all(np.isfinite(uv[0])) and np.all(np.isnan(uv[1]))
 
 
+def test_projection_is_the_model_with_skew_and_tangential_terms() -> None:
+    # project() distorts through OpenCV; it must be this module's plumb_bob and K,
+    # skew included (which cv2.projectPoints would ignore).
+    cam = PinholeCamera(640, 480, np.array([[480.0, 2.5, 321.0], [0, 478.0, 242.0], [0, 0, 1]]),
+                        np.array([-0.3, 0.11, 0.002, -0.001, -0.01]))
+    p = _points_in_view(cam, 500, np.random.default_rng(5))
+    xy = p[:, :2] / p[:, 2:]
+    d = cam.distort_normalized(xy)
+    expect = np.column_stack([480.0 * d[:, 0] + 2.5 * d[:, 1] + 321.0, 478.0 * d[:, 1] + 242.0])
+    np.testing.assert_allclose(cam.project(p), expect, rtol=0, atol=1e-9)
+
+
+def test_undistortion_near_the_fold_falls_back_to_newton() -> None:
+    # r_d = r (1 - 0.6 r^2): near its peak (r_d = 0.497) the fixed-point steps of
+    # cv2.undistortPoints converge too slowly for their 20 steps; the result must
+    # still be the ray (Newton's), distorting back to the raw point.
+    strong = PinholeCamera(640, 480, np.array([[300.0, 0, 319.5], [0, 300.0, 239.5], [0, 0, 1]]),
+                           np.array([-0.6, 0, 0, 0, 0]))
+    xy_d = np.array([[0.3, 0.0], [0.49, 0.0], [0.0, -0.495], [0.35, 0.35]])
+    xy = strong.undistort_normalized(xy_d)
+    np.testing.assert_allclose(strong.distort_normalized(xy), xy_d, rtol=0, atol=1e-12)
+    assert np.all(np.hypot(xy[:, 0], xy[:, 1]) < 1 / np.sqrt(1.8))  # before the fold
+
+
 def test_scaled_camera_matches_resized_pixels(cam: PinholeCamera) -> None:
     half = cam.scaled(0.5)
     p = _points_in_view(cam, 100, np.random.default_rng(3))

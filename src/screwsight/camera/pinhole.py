@@ -31,6 +31,34 @@ _NEWTON_ITERS = 20
 _NEWTON_TOL = 1e-15
 
 
+_ZERO3 = np.zeros(3)
+_FOLD_S_MAX = 1e4  # squared ideal radius beyond which a fold is not looked for (see _fold_r2)
+_EYE3 = np.eye(3)
+# cv2.undistortPoints' fixed-point steps (see PinholeCamera.undistort_normalized).
+_UNDISTORT_CRITERIA = (1, 20, 0.0)  # cv2.TERM_CRITERIA_COUNT: 20 steps
+
+
+def _fold_r2(D: np.ndarray) -> float:
+    """Squared ideal radius of the plumb_bob model's fold, ``inf`` if it has none.
+
+    The radial distortion ``r (1 + k1 r^2 + k2 r^4 + k3 r^6)`` grows with the
+    ideal radius ``r`` until its derivative ``1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3``
+    (``s = r^2``) first reaches 0; past that the polynomial turns back and
+    would image rays from outside the field of view inside the image.
+    """
+    k1, k2, _, _, k3 = (float(x) for x in D)
+    # Only s <= _FOLD_S_MAX matters (r = 100: 89.4 deg off the axis); a term that
+    # stays below 1e-9 there is dropped (a denormal k2 would overflow np.roots).
+    coef = [7.0 * k3, 5.0 * k2, 3.0 * k1]
+    while coef and abs(coef[0]) * _FOLD_S_MAX ** len(coef) < 1e-9:
+        coef.pop(0)
+    if not coef:
+        return float("inf")
+    roots = np.roots(coef + [1.0])
+    s = [r.real for r in roots if abs(r.imag) <= 1e-9 * max(1.0, abs(r)) and 0 < r.real <= _FOLD_S_MAX]
+    return float(min(s)) if s else float("inf")
+
+
 def _as_float_array(value: object, shape: tuple[int, ...], what: str) -> np.ndarray:
     try:
         a = np.array(value, dtype=float)
@@ -142,6 +170,7 @@ class PinholeCamera:
         object.__setattr__(self, "name", str(self.name))
         # Asked at every projection; the fields are frozen and their arrays read-only.
         object.__setattr__(self, "_has_distortion", bool(np.any(self.D != 0)))
+        object.__setattr__(self, "_fold_r2", _fold_r2(self.D))
 
     # --- equality -------------------------------------------------------
     def __eq__(self, other: object) -> bool:
@@ -232,17 +261,37 @@ class PinholeCamera:
         return out
 
     def undistort_normalized(self, xy_d: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`distort_normalized` by Newton's method, (N, 2) -> (N, 2).
+        """Inverse of :meth:`distort_normalized`, (N, 2) -> (N, 2), to machine precision.
 
-        OpenCV's ``undistortPoints`` uses a fixed number of fixed-point steps,
-        which leaves errors of 0.1 px and more near the corners of a wide lens;
-        Newton with the analytic Jacobian converges to machine precision.
-        Points with no solution (beyond the fold of a strong barrel model)
-        come back as NaN.
+        OpenCV's ``undistortPoints`` (fixed-point steps, C++) first, with 20
+        steps instead of its default 5 (which leave 0.1 px and more near the
+        corners of a wide lens): inside the image they reach ~1e-14 in the
+        normalised plane, at ~1/30 of the time of numpy steps on the few
+        points of a detection. Every result is checked (distorted back to
+        within 1e-9, and before the fold); the points that fail go through
+        Newton's method with the analytic Jacobian (:meth:`_undistort_newton`),
+        which converges where the fixed-point steps do not. Points with no
+        solution (beyond the fold of a strong barrel model) come back as NaN.
         """
-        xy_d = np.asarray(xy_d, dtype=float)
+        xy_d = np.asarray(xy_d, dtype=float).reshape(-1, 2)
         if not self.has_distortion:
             return xy_d.copy()
+        import cv2
+
+        xy = cv2.undistortPoints(np.ascontiguousarray(xy_d).reshape(-1, 1, 2), _EYE3, self.D,
+                                 criteria=_UNDISTORT_CRITERIA).reshape(-1, 2)
+        bad = ~self._inverts(xy, xy_d)
+        if bad.any():
+            xy[bad] = self._undistort_newton(xy_d[bad])
+        return xy
+
+    def _inverts(self, xy: np.ndarray, xy_d: np.ndarray) -> np.ndarray:
+        """True where ideal ``xy`` (N, 2) distorts to ``xy_d`` (to 1e-9) before the fold: the physical ray."""
+        back = self.distort_normalized(xy)
+        return np.all(np.abs(back - xy_d) < 1e-9 * (1.0 + np.abs(xy_d)), axis=1) & self._before_fold(xy)
+
+    def _undistort_newton(self, xy_d: np.ndarray) -> np.ndarray:
+        """:meth:`undistort_normalized` by Newton's method alone; NaN where it finds no physical ray."""
         k1, k2, p1, p2, k3 = self.D
         xd, yd = xy_d[:, 0], xy_d[:, 1]
         # Start from one fixed-point step (the radial term inverted at r_d):
@@ -275,17 +324,12 @@ class PinholeCamera:
         xy = np.column_stack([x, y])
         # Reject non-converged points and solutions past the fold (where the
         # model is no longer monotonic the "inverse" is not the physical ray).
-        back = self.distort_normalized(xy)
-        bad = ~np.all(np.abs(back - xy_d) < 1e-9 * (1.0 + np.abs(xy_d)), axis=1)
-        bad |= ~self._before_fold(xy)
-        xy[bad] = np.nan
+        xy[~self._inverts(xy, xy_d)] = np.nan
         return xy
 
     def _before_fold(self, xy: np.ndarray) -> np.ndarray:
-        """True where the radial distortion is still increasing with the ideal radius."""
-        k1, k2, _, _, k3 = self.D
-        r2 = xy[:, 0] ** 2 + xy[:, 1] ** 2
-        return 1.0 + r2 * (3.0 * k1 + r2 * (5.0 * k2 + 7.0 * k3 * r2)) > 0.0
+        """True where the radial distortion is still increasing with the ideal radius (``r^2 <`` :func:`_fold_r2`)."""
+        return xy[:, 0] ** 2 + xy[:, 1] ** 2 < self._fold_r2
 
     # --- public API -----------------------------------------------------
     def project(self, p_cam: np.ndarray, distort: bool = True) -> np.ndarray:
@@ -307,6 +351,21 @@ class PinholeCamera:
             (where the polynomial turns back; none for the usual lenses).
         """
         p = np.asarray(p_cam, dtype=float).reshape(-1, 3)
+        if distort and self.has_distortion and len(p):
+            import cv2
+
+            # OpenCV's plumb_bob is this model's (distort_normalized, to 1e-13 px),
+            # ~6x faster on the few points of a frame; with an identity camera
+            # matrix it returns the distorted normalised coordinates, and _to_px
+            # applies K with its skew (which OpenCV ignores).
+            xy = cv2.projectPoints(np.ascontiguousarray(p), _ZERO3, _ZERO3, _EYE3, self.D)[0].reshape(-1, 2)
+            z = p[:, 2]
+            bad = ~(z > 0)
+            if np.isfinite(self._fold_r2):
+                bad |= p[:, 0] ** 2 + p[:, 1] ** 2 >= self._fold_r2 * (z * z)
+            if bad.any():
+                xy[bad] = np.nan
+            return self._to_px(xy)
         z = p[:, 2:]
         # (divide only in front: no warnings, and NaN behind the camera)
         xy = np.divide(p[:, :2], z, out=np.full((len(p), 2), np.nan), where=z > 0)

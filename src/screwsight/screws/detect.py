@@ -363,10 +363,10 @@ class _TemplateSet:
     def _inv_spread(s1: np.ndarray, patches: np.ndarray) -> np.ndarray:
         """1 / spread of patches (..., N) with sums ``s1`` (...), float32; 0 for a constant patch (see :meth:`zncc`)."""
         s1 = s1.astype(np.float64)
-        var = np.einsum("...i,...i->...", patches, patches).astype(np.float64) - s1 * s1 / patches.shape[-1]
-        ok = var > 0.5
-        inv = np.divide(1.0, np.sqrt(var, where=ok, out=np.ones_like(var)), where=ok, out=np.zeros_like(var))
-        return inv.astype(np.float32)
+        var = np.einsum("...i,...i->...", patches, patches).astype(np.float64)
+        var -= s1 * s1 * (1.0 / patches.shape[-1])
+        # (whole-array operations: a few hundred small patches, so the count of calls is the cost)
+        return ((var > 0.5) / np.sqrt(np.maximum(var, 0.5))).astype(np.float32)
 
 
 def _normalise_rows(a: np.ndarray) -> np.ndarray:
@@ -600,7 +600,15 @@ class ScrewDetector:
         Screws are searched up to half the member width plus this across it
         (room for the locator's lateral error).
     max_seeds : int
-        Seeds per frame (the strongest).
+        Plain seeds per frame (the strongest; the predicted positions come on
+        top). The seed response ranks heads poorly against the face's
+        texture (heads are found by seeds down to rank 39 of 40), so the cap
+        trades time for the heads a frame alone would find; the fusion sees
+        each head in several frames. On the 60 captured fig7 passes (scenes
+        1-9 and default, three lightings, 10 and 30/m) the maps were the same
+        with 25, 30 and 40 (recall, precision; error medians within 0.005 mm),
+        and with 20 two 10/m morning passes lost a screw each: 30, for a
+        margin (the bank costs ~8 us a seed).
     seed_threshold : float
         |NCC| a seed needs with the rotation-free seed template.
     use_right : bool
@@ -652,7 +660,7 @@ class ScrewDetector:
         lateral_margin_m: float = 0.004,
         mono_threshold: float = 0.68,
         mono_predicted_threshold: float = 0.66,
-        max_seeds: int = 40,
+        max_seeds: int = 30,
         seed_threshold: float = 0.4,
         use_right: bool = True,
         board_thickness_m: float = BOARD_THICKNESS_M,
@@ -1001,9 +1009,7 @@ class ScrewDetector:
         s1 = cv2.boxFilter(S2, cv2.CV_32F, (n, n), normalize=False)[core]
         s2 = cv2.sqrBoxFilter(S2, cv2.CV_32F, (n, n), normalize=False)[core]
         var = s2 - s1 * s1 * (1.0 / (n * n))
-        inv = np.zeros_like(var)
-        np.sqrt(var, where=var > 1.0, out=inv)
-        np.divide(1.0, inv, where=var > 1.0, out=inv)
+        inv = (var > 1.0) / np.sqrt(np.maximum(var, 1.0))
         resp = np.zeros_like(S2)
         r = resp[core]
         np.abs(cv2.filter2D(S2, -1, self._seed_unit[0])[core], out=r)

@@ -21,7 +21,6 @@ Frames: the *member frame* has x along the member (its direction), z up
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +81,10 @@ class StripWarp:
         Largest distance, raw px, between ``map_uv`` and the exact projection
         of the grid from ``T_base_camera`` at the nodes: 0 for a map made for
         this pose, at most the tolerance of :meth:`shifted` for a reused one.
+    map_fixed : (ndarray, ndarray)
+        ``map_uv`` in OpenCV's fixed-point form (``cv2.convertMaps``,
+        ``CV_16SC2``: pixel and 1/32 px fraction), made with the map: the
+        frames' remap reads it (0.8x the time of the float map).
     """
 
     origin: np.ndarray
@@ -96,6 +99,7 @@ class StripWarp:
     image_size: tuple[int, int]
     nodes: np.ndarray
     nodes_uv: np.ndarray
+    map_fixed: tuple[np.ndarray, np.ndarray]
     deviation_px: float = 0.0
 
     @property
@@ -121,16 +125,23 @@ class StripWarp:
         Bilinear in ``map_uv``, in double precision, exactly as
         ``cv2.remap`` interpolates the image between the map's pixels.
         """
-        rows = np.minimum(np.maximum(np.asarray(rows, dtype=float).reshape(-1), 0.0), self.shape[0] - 1.0)
-        cols = np.minimum(np.maximum(np.asarray(cols, dtype=float).reshape(-1), 0.0), self.shape[1] - 1.0)
-        r0 = np.minimum(rows.astype(int), self.shape[0] - 2)
-        c0 = np.minimum(cols.astype(int), self.shape[1] - 2)
-        fr = (rows - r0)[:, None]
-        fc = (cols - c0)[:, None]
-        M = self.map_uv
-        top = M[r0, c0] * (1.0 - fc) + M[r0, c0 + 1] * fc
-        bot = M[r0 + 1, c0] * (1.0 - fc) + M[r0 + 1, c0 + 1] * fc
-        return top * (1.0 - fr) + bot * fr
+        n_rows, n_cols = self.shape
+        rows = np.minimum(np.maximum(np.asarray(rows, dtype=float).reshape(-1), 0.0), n_rows - 1.0)
+        cols = np.minimum(np.maximum(np.asarray(cols, dtype=float).reshape(-1), 0.0), n_cols - 1.0)
+        r0 = np.minimum(rows.astype(int), n_rows - 2)
+        c0 = np.minimum(cols.astype(int), n_cols - 2)
+        fr = rows - r0
+        fc = cols - c0
+        # The four map pixels around each point in one gather (N, 4, 2): few points
+        # per call, so numpy's per-call cost is what counts.
+        q = np.take(self.map_uv.reshape(-1, 2), (r0 * n_cols + c0)[:, None] + (0, 1, n_cols, n_cols + 1),
+                    axis=0).astype(float)
+        w = np.empty((len(rows), 4))
+        w[:, 0] = (1.0 - fr) * (1.0 - fc)
+        w[:, 1] = (1.0 - fr) * fc
+        w[:, 2] = fr * (1.0 - fc)
+        w[:, 3] = fr * fc
+        return np.einsum("nk,nkd->nd", w, q)
 
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where strip positions are: the raw pixels they sampled and those pixels' rays on the plane.
@@ -165,10 +176,11 @@ class StripWarp:
         uv3 = self.sampled_uv(np.concatenate([rows, rows, rows + 1.0]), np.concatenate([cols, cols + 1.0, cols]))
         uv, J_c, J_r = uv3[:n], uv3[n:2 * n] - uv3[:n], uv3[2 * n:] - uv3[:n]
         e = uv - self.raw_uv(rows, cols)
-        det = J_c[:, 0] * J_r[:, 1] - J_c[:, 1] * J_r[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dc = (e[:, 0] * J_r[:, 1] - e[:, 1] * J_r[:, 0]) / det
-            dr = (J_c[:, 0] * e[:, 1] - J_c[:, 1] * e[:, 0]) / det
+        # The map's Jacobian is regular wherever it images the plane (its
+        # determinant is the pixel area ratio, ~1): no division guard.
+        inv_det = 1.0 / (J_c[:, 0] * J_r[:, 1] - J_c[:, 1] * J_r[:, 0])
+        dc = (e[:, 0] * J_r[:, 1] - e[:, 1] * J_r[:, 0]) * inv_det
+        dr = (J_c[:, 0] * e[:, 1] - J_c[:, 1] * e[:, 0]) * inv_det
         return uv, self.plane_points(rows + dr, cols + dc)
 
     def for_camera(self, T_base_camera: np.ndarray, camera: object, margin_px: int = 0) -> StripWarp | None:
@@ -212,8 +224,10 @@ class StripWarp:
         T = np.asarray(T_base_camera, dtype=float)
         if s0 is None:
             s0 = self.s0 + float(self.R_base_member[:, 0] @ (T[:3, 3] - self.T_base_camera[:3, 3]))
-        # A shallow copy (the maps are shared; dataclasses.replace re-runs __init__, 4x slower).
-        out = copy.copy(self)
+        # A shallow copy (the maps are shared; dataclasses.replace re-runs __init__,
+        # and copy.copy goes through __reduce_ex__: both several times slower).
+        out = object.__new__(StripWarp)
+        out.__dict__.update(self.__dict__)
         out.s0, out.T_base_camera = float(s0), T
         uv = out.raw_uv(self.nodes[:, 0], self.nodes[:, 1])
         dev = float(np.max(np.abs(uv - self.nodes_uv))) if len(uv) else np.inf
@@ -227,21 +241,23 @@ class StripWarp:
         import cv2
 
         # Remap the 8-bit image (no full-frame float copy); only the strip becomes float.
-        # (Float maps: in OpenCV 5 they remap faster than fixed-point ones.)
-        out = cv2.remap(np.ascontiguousarray(gray), self.map_uv, None, cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE)
+        # The fixed-point map: the samples are at the map's positions rounded to
+        # 1/32 px (within 1/64 px; the map's own interpolation error is 0.02 px).
+        out = cv2.remap(np.ascontiguousarray(gray), *self.map_fixed, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return out.astype(np.float32)
 
     def warp_windows(self, gray: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int) -> np.ndarray:
         """Windows of the strip image of a raw image: (K, h, w) float32, window k at ``[rows[k], cols[k]]``.
 
         Only those pixels are resampled: their map pieces are stacked and
-        remapped in one call.
+        remapped in one call (the fixed-point map, as :meth:`warp`: the same samples).
         """
         import cv2
 
-        maps = np.concatenate([self.map_uv[r: r + h, c: c + w] for r, c in zip(rows, cols)], axis=0)
-        out = cv2.remap(np.ascontiguousarray(gray), maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        m1, m2 = self.map_fixed
+        pieces = [(slice(r, r + h), slice(c, c + w)) for r, c in zip(rows, cols)]
+        out = cv2.remap(np.ascontiguousarray(gray), np.concatenate([m1[q] for q in pieces]),
+                        np.concatenate([m2[q] for q in pieces]), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return out.astype(np.float32).reshape(len(rows), h, w)
 
 
@@ -375,7 +391,7 @@ def make_strip_warp(
     pick &= (coarse[..., 0] >= 0) & (coarse[..., 0] <= w - 1) & (coarse[..., 1] >= 0) & (coarse[..., 1] <= h - 1)
     nodes = np.column_stack([rr[pick], cc[pick]]).astype(float)
     return StripWarp(origin, R, s0, t0, res_m, map_uv, valid, np.asarray(T_base_camera, dtype=float), camera,
-                     (w, h), nodes, coarse64[pick])
+                     (w, h), nodes, coarse64[pick], cv2.convertMaps(map_uv, None, cv2.CV_16SC2))
 
 
 def strip_polygon_px(

@@ -76,7 +76,8 @@ class StripWarp:
         ``(width, height)`` of its images, px.
     nodes : ndarray, shape (M, 2)
         Strip ``(row, col)`` of the nodes where ``map_uv`` is the exact
-        projection (for :meth:`shifted`), and ``nodes_uv`` (M, 2) their raw pixels.
+        projection (for :meth:`shifted`), ``nodes_uv`` (M, 2) their raw pixels
+        and ``nodes_base`` (M, 3) their plane points.
     deviation_px : float
         Largest distance, raw px, between ``map_uv`` and the exact projection
         of the grid from ``T_base_camera`` at the nodes: 0 for a map made for
@@ -99,6 +100,7 @@ class StripWarp:
     image_size: tuple[int, int]
     nodes: np.ndarray
     nodes_uv: np.ndarray
+    nodes_base: np.ndarray
     map_fixed: tuple[np.ndarray, np.ndarray]
     deviation_px: float = 0.0
 
@@ -229,7 +231,8 @@ class StripWarp:
         out = object.__new__(StripWarp)
         out.__dict__.update(self.__dict__)
         out.s0, out.T_base_camera = float(s0), T
-        uv = out.raw_uv(self.nodes[:, 0], self.nodes[:, 1])
+        # The nodes' plane points moved with the grid along the member.
+        uv = _project_base(self.camera, T, self.nodes_base + (out.s0 - self.s0) * self.R_base_member[:, 0])
         dev = float(np.max(np.abs(uv - self.nodes_uv))) if len(uv) else np.inf
         if not dev <= tol_px:
             return None
@@ -391,7 +394,8 @@ def make_strip_warp(
     pick &= (coarse[..., 0] >= 0) & (coarse[..., 0] <= w - 1) & (coarse[..., 1] >= 0) & (coarse[..., 1] <= h - 1)
     nodes = np.column_stack([rr[pick], cc[pick]]).astype(float)
     return StripWarp(origin, R, s0, t0, res_m, map_uv, valid, np.asarray(T_base_camera, dtype=float), camera,
-                     (w, h), nodes, coarse64[pick], cv2.convertMaps(map_uv, None, cv2.CV_16SC2))
+                     (w, h), nodes, coarse64[pick], pts.reshape(nr, nc, 3)[pick],
+                     cv2.convertMaps(map_uv, None, cv2.CV_16SC2))
 
 
 def strip_polygon_px(

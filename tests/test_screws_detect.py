@@ -86,6 +86,26 @@ def test_ours_stereo_triangulates_the_heads(rig, scene, frame):
         assert np.min(np.linalg.norm(P - c.p_stereo, axis=1)) < 1e-3
 
 
+def test_ours_stereo_points_are_as_good_as_subpixel_disparity(rig, scene):
+    # Along a pass the heads fall at every pixel phase. The right-image match is
+    # placed where its template sat (the rounded pixel) plus its subpixel peak: a
+    # position made of the left candidate's subpixel offset plus the integer step
+    # instead put the match up to 0.5 px off along the baseline (0.7 mm in depth
+    # at 0.29 m: z^2 / (f b) = 1.43 mm per px), median 0.43 mm.
+    P = np.array([s.position for s in scene])
+    errs = []
+    for k, s in enumerate(np.linspace(-0.1, 0.1, 9)):
+        T = pass_pose(s, lateral=0.004)
+        L, R = stereo(rig, T, scene, seed=50 + 2 * k)
+        fd = ScrewDetector().detect(L, rig.left, T, MEMBER, right_gray=R, rig=rig)
+        errs += [np.min(np.linalg.norm(P - c.p_stereo, axis=1)) for c in fd.candidates if c.stereo]
+    errs = np.array(errs)
+    assert len(errs) >= 20
+    # 0.15 px of disparity (1.43 mm / px: 0.21 mm) and the left position's 0.3 px
+    # across (0.6 mm / px strip: 0.18 mm): 0.3 mm in the median, 0.4 at most.
+    assert np.median(errs) < 3e-4 and errs.max() < 4e-4
+
+
 def test_ours_rejects_a_head_lookalike_off_the_head_plane(rig, scene):
     # A head-like pattern painted on the member face (9.5 mm above the heads):
     # it images like a screw in the left view, but its disparity is wrong.

@@ -697,6 +697,7 @@ class ScrewDetector:
         self._strips: dict[tuple, _PassStrips] = {}
         self._rig_inverse: tuple[np.ndarray, np.ndarray] | None = None
         self._member_hit: tuple[MemberEstimate, tuple, MemberEstimate] | None = None
+        self._right_index: tuple | None = None
         # Patch indices in the windows around seeds (+-2 px) and candidates (cross, +-5 px).
         self._srch = 2
         self._bank_index = _window_index(self.tsize + 2 * self._srch, self._bank.pix, self._srch)
@@ -1093,22 +1094,18 @@ class ScrewDetector:
         K = len(kr)
         p_r = np.full((K, 3), np.nan)
         scores = np.full(K, -1.0)
-        steps = np.arange(-rs, rs + 1, dtype=float)
-        perp = np.array([-epi[1], epi[0]])
-        lines = np.array([-1.0, 0.0, 1.0])
-        # Centres of the template at every search place, right-strip pixels (K, steps, 3).
-        rr = np.rint(kr[:, None, None] + e + steps[None, :, None] * epi[0] + lines[None, None, :] * perp[0]).astype(int)
-        cc = np.rint(kc[:, None, None] + e + steps[None, :, None] * epi[1] + lines[None, None, :] * perp[1]).astype(int)
-        top = rr.reshape(K, -1).min(axis=1) - half
-        left = cc.reshape(K, -1).min(axis=1) - half
-        h = int((rr.reshape(K, -1).max(axis=1) - top).max()) + half + 1
-        w = int((cc.reshape(K, -1).max(axis=1) - left).max()) + half + 1
+        # The places, relative to the candidate's pixel: +-rs steps along epi,
+        # three lines across it, each rounded to a pixel (ns, 3); their windows'
+        # patch indices are the same for every candidate.
+        off_r, off_c, index = self._right_places(rs, epi, len(self._cross.pix))
+        h = int(off_r.max() - off_r.min()) + 2 * half + 1
+        w = int(off_c.max() - off_c.min()) + 2 * half + 1
+        ri, ci = np.rint(kr).astype(int) + e, np.rint(kc).astype(int) + e
         # Checked only where the right image shows the whole neighbourhood of
         # the search, +-(half + rs + 3) px around the candidate.
         R_rows, R_cols = rwarp.shape
         m = half + rs + 3
-        t_nb = np.rint(kr).astype(int) + e - m
-        l_nb = np.rint(kc).astype(int) + e - m
+        t_nb, l_nb = ri - m, ci - m
         vis = (t_nb >= 0) & (l_nb >= 0) & (t_nb + 2 * m + 1 <= R_rows) & (l_nb + 2 * m + 1 <= R_cols)
         sat = ps.right_bad
         ti, li = _clamp(t_nb, 0, R_rows - 2 * m - 1), _clamp(l_nb, 0, R_cols - 2 * m - 1)
@@ -1117,6 +1114,48 @@ class ScrewDetector:
         j = np.flatnonzero(vis)
         if not len(j):
             return p_r, scores, vis
+        top, left = ri[j] + int(off_r.min()) - half, ci[j] + int(off_c.min()) - half
+        win = rwarp.warp_windows(right_gray, top, left, h, w)
+        res = self._cross.zncc_best(np.take(win, (np.arange(len(j)) * (h * w))[:, None, None, None] + index))  # (J, ns, 3)
+        ns = res.shape[1]
+        flat = res.reshape(len(j), -1).argmax(axis=1)
+        a, b = np.divmod(flat, 3)
+        q = np.arange(len(j))
+        scores[j] = res.reshape(len(j), -1)[q, flat]
+        a1 = _clamp(a, 1, ns - 2)
+        dt = np.where((a > 0) & (a < ns - 1), _parabola_vertex(res[q, a1 - 1, b], res[q, a1, b], res[q, a1 + 1, b]),
+                      0.0)
+        # The best place's pixel, then subpixel along the epipolar direction (across
+        # it, the nearest of the three lines). The place, not the candidate's subpixel
+        # position plus the step: the template sat on the rounded pixel.
+        row = ri[j] + off_r[a, b] + dt * epi[0]
+        col = ci[j] + off_c[a, b] + dt * epi[1]
+        p_r[j] = rwarp.locate(row, col)[1]
+        return p_r, scores, vis
+
+    def _right_places(self, rs: int, epi: np.ndarray, n_pix: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The right search's places and their patch indices, for a reach and epipolar direction (cached).
+
+        Returns the places' row and column offsets from the candidate's
+        pixel, (2 rs + 1, 3) ints, and the flat indices (2 rs + 1, 3, N) of
+        the cross's pixels in the window ``[min offset - half, max offset +
+        half]`` around it. The direction changes little along a pass (the
+        rig's baseline in the member frame), so the last one is kept.
+        """
+        key = (rs, round(float(epi[0]), 6), round(float(epi[1]), 6))
+        hit = self._right_index
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        steps = np.arange(-rs, rs + 1, dtype=float)[:, None]
+        lines = np.array([-1.0, 0.0, 1.0])[None, :]
+        off_r = np.rint(steps * epi[0] - lines * epi[1]).astype(int)  # across: perp = (-epi[1], epi[0])
+        off_c = np.rint(steps * epi[1] + lines * epi[0]).astype(int)
+        half = self.tsize // 2
+        w = int(off_c.max() - off_c.min()) + 2 * half + 1
+        pix = self._cross.pix
+        index = ((off_r - off_r.min())[..., None] + pix[:, 0]) * w + (off_c - off_c.min())[..., None] + pix[:, 1]
+        self._right_index = (key, (off_r, off_c, index))
+        return off_r, off_c, index
         win = rwarp.warp_windows(right_gray, top[j], left[j], h, w)
         # Flat index of each search place's template pixels in the stacked windows.
         base = (np.arange(len(j)) * h * w)[:, None, None] + (rr[j] - top[j, None, None] - half) * w \

@@ -18,8 +18,9 @@ grayscale image with ``TM_CCORR_NORMED``; candidates by Eq. 1,
    the predicted positions of screws already seen in earlier frames;
 3. at each seed, zero-mean NCC (``TM_CCOEFF_NORMED``) against a bank of
    templates (head sizes, cross rotations, dark or bright ground, glare) on
-   a 5x5 neighbourhood -- all seeds' patches in one gather, the 48
-   templates through the 15 dimensions they span (:class:`_TemplateSet`) --,
+   a 5x5 neighbourhood -- all seeds' patches in one gather, on a
+   checkerboard of the templates' pixels, the 48 templates through the 15
+   dimensions they span (:class:`_TemplateSet`) --,
    the best template and a quadratic subpixel peak; accepted above an
    absolute threshold (lower for predicted screws); then centred on the cross;
 4. the right image: the same strip grid seen by the right camera (its map
@@ -504,6 +505,7 @@ class _Templates:
     cross_set: _TemplateSet
     seed_tpls: tuple
     r_px: float
+    cross_sparse: _TemplateSet
 
 
 @functools.lru_cache(maxsize=8)
@@ -520,10 +522,17 @@ def _templates(res_m: float, head_diameter_m: float) -> _Templates:
     kinds = [t.kind for t in bank]
     r_px = head_diameter_m / 2 / res_m
     # One mask for the whole bank (1.25 nominal head radii): one gather of
-    # the image patches and one matrix product score every template.
+    # the image patches and one matrix product score every template. Its
+    # pixels on a checkerboard (110 of 221): the bank scores and places the
+    # seeds to the pixel, the positions come from the cross searches on the
+    # whole head, and a 13 px head with 2 px cross bars keeps every bar in
+    # every row and column. (On the 60 replayed fig7 passes of scenes 1-9 and
+    # default: map errors equal to 1e-3 mm, recall the same or one screw more,
+    # precision 1.000; the bank's stage 0.39 -> 0.30 ms.)
     yy, xx = np.mgrid[0:tsize, 0:tsize]
     rad = np.hypot(xx - (tsize - 1) / 2.0, yy - (tsize - 1) / 2.0).ravel()
-    idx = np.flatnonzero(rad <= 1.25 * r_px)
+    chk = ((yy + xx) % 2 == 0).ravel()
+    idx = np.flatnonzero((rad <= 1.25 * r_px) & chk)
     bank_set = _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in bank]),
                                np.column_stack([yy.ravel()[idx], xx.ravel()[idx]]))
     # For the right image: the cross alone, inside the head (0.9 radii). The
@@ -533,6 +542,11 @@ def _templates(res_m: float, head_diameter_m: float) -> _Templates:
     idx_in = np.flatnonzero(rad <= 0.9 * r_px)
     cross_set = _TemplateSet.of(np.stack([t.image.ravel()[idx_in] for t in bank if t.kind == "glare"]),
                                 np.column_stack([yy.ravel()[idx_in], xx.ravel()[idx_in]]))
+    # The same on a checkerboard for the cross search's coarse stage (it only
+    # picks where the fine stage looks).
+    idx_ck = np.flatnonzero((rad <= 0.9 * r_px) & chk)
+    cross_sparse = _TemplateSet.of(np.stack([t.image.ravel()[idx_ck] for t in bank if t.kind == "glare"]),
+                                   np.column_stack([yy.ravel()[idx_ck], xx.ravel()[idx_ck]]))
     # Two seed templates: a bright head on a dark ground, and a head lost in
     # glare where only the cross is left (a dark blob); each the cross
     # averaged over its rotations.
@@ -550,7 +564,7 @@ def _templates(res_m: float, head_diameter_m: float) -> _Templates:
         t.image.flags.writeable = False
     for t in seed_tpls:
         t.flags.writeable = False
-    return _Templates(tuple(bank), tsize, tuple(kinds), bank_set, cross_set, tuple(seed_tpls), r_px)
+    return _Templates(tuple(bank), tsize, tuple(kinds), bank_set, cross_set, tuple(seed_tpls), r_px, cross_sparse)
 
 
 class ScrewDetector:
@@ -706,8 +720,9 @@ class ScrewDetector:
         size = self.tsize + 2 * self.cross_search_px
         self._cross_steps = np.arange(1, 2 * self.cross_search_px, 2)
         pos = np.array([(a, b) for a in self._cross_steps for b in self._cross_steps])
-        self._cross_coarse = (pos[:, None, 0] + self._cross.pix[None, :, 0]) * size + pos[:, None, 1] \
-            + self._cross.pix[None, :, 1]
+        self._cross_sparse = tpl.cross_sparse
+        self._cross_coarse = (pos[:, None, 0] + self._cross_sparse.pix[None, :, 0]) * size + pos[:, None, 1] \
+            + self._cross_sparse.pix[None, :, 1]
         self._cross_fine = _window_index(size, self._cross.pix, 2)
         # The seed templates, zero-mean and unit-norm, for one shared normalisation (see _seed_response).
         self._seed_unit = [((t - t.mean()) / np.linalg.norm(t - t.mean())).astype(np.float32) for t in self._seed_tpls]
@@ -1028,7 +1043,7 @@ class ScrewDetector:
 
         Coarse to fine: the cross's score is smooth over a few pixels (a
         13 px head), so the +-5 px square is scored every 2 px (25 places,
-        ``_cross_coarse``), then pixel by pixel on the 5 x 5 around the best
+        ``_cross_coarse``, on a checkerboard of the cross's pixels), then pixel by pixel on the 5 x 5 around the best
         of those (``_cross_fine``, kept inside the square): 50 places for
         121. On the 1270 detector calls of fig7's scenes 1-6 (10 and 30/m)
         it found the whole square's best place for 5904 of the 5907
@@ -1044,7 +1059,7 @@ class ScrewDetector:
         win = _windows(S, ri[ok], ci[ok], size)
         n = len(win)
         j = np.arange(n)
-        coarse = self._cross.zncc_best(np.take(win, self._cross_coarse, axis=1))  # (n, 25)
+        coarse = self._cross_sparse.zncc_best(np.take(win, self._cross_coarse, axis=1))  # (n, 25)
         ac, bc = np.divmod(coarse.argmax(axis=1), len(self._cross_steps))
         # The fine square's corner in the search square (0 .. 2k), kept inside it.
         fr = _clamp(self._cross_steps[ac] - 2, 0, 2 * k - 4)
@@ -1097,7 +1112,7 @@ class ScrewDetector:
         # The places, relative to the candidate's pixel: +-rs steps along epi,
         # three lines across it, each rounded to a pixel (ns, 3); their windows'
         # patch indices are the same for every candidate.
-        off_r, off_c, index = self._right_places(rs, epi, len(self._cross.pix))
+        off_r, off_c, index = self._right_places(rs, epi)
         h = int(off_r.max() - off_r.min()) + 2 * half + 1
         w = int(off_c.max() - off_c.min()) + 2 * half + 1
         ri, ci = np.rint(kr).astype(int) + e, np.rint(kc).astype(int) + e
@@ -1133,7 +1148,7 @@ class ScrewDetector:
         p_r[j] = rwarp.locate(row, col)[1]
         return p_r, scores, vis
 
-    def _right_places(self, rs: int, epi: np.ndarray, n_pix: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _right_places(self, rs: int, epi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The right search's places and their patch indices, for a reach and epipolar direction (cached).
 
         Returns the places' row and column offsets from the candidate's
@@ -1156,22 +1171,3 @@ class ScrewDetector:
         index = ((off_r - off_r.min())[..., None] + pix[:, 0]) * w + (off_c - off_c.min())[..., None] + pix[:, 1]
         self._right_index = (key, (off_r, off_c, index))
         return off_r, off_c, index
-        win = rwarp.warp_windows(right_gray, top[j], left[j], h, w)
-        # Flat index of each search place's template pixels in the stacked windows.
-        base = (np.arange(len(j)) * h * w)[:, None, None] + (rr[j] - top[j, None, None] - half) * w \
-            + (cc[j] - left[j, None, None] - half)
-        pix = self._cross.pix[:, 0] * w + self._cross.pix[:, 1]
-        res = self._cross.zncc_best(np.take(win, base[..., None] + pix))  # (J, steps, 3)
-        ns = len(steps)
-        flat = res.reshape(len(j), -1).argmax(axis=1)
-        a, b = np.divmod(flat, 3)
-        q = np.arange(len(j))
-        scores[j] = res.reshape(len(j), -1)[q, flat]
-        a1 = _clamp(a, 1, ns - 2)
-        dt = np.where((a > 0) & (a < ns - 1), _parabola_vertex(res[q, a1 - 1, b], res[q, a1, b], res[q, a1 + 1, b]),
-                      0.0)
-        # subpixel along the epipolar direction; across it, the nearest of the three lines
-        row = kr[j] + e + (steps[a] + dt) * epi[0] + (b - 1) * perp[0]
-        col = kc[j] + e + (steps[a] + dt) * epi[1] + (b - 1) * perp[1]
-        p_r[j] = rwarp.locate(row, col)[1]
-        return p_r, scores, vis

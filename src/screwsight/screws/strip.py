@@ -127,23 +127,32 @@ class StripWarp:
         Bilinear in ``map_uv``, in double precision, exactly as
         ``cv2.remap`` interpolates the image between the map's pixels.
         """
+        return self._bilinear(rows, cols)[0]
+
+    def _bilinear(self, rows: np.ndarray, cols: np.ndarray, jacobian: bool = False
+                  ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``map_uv`` bilinear at (sub)pixel strip coordinates: (N, 2), and its derivatives along cols and rows.
+
+        The four map pixels around each point come in one gather (N, 4, 2): few
+        points per call, so numpy's per-call cost is what counts. The
+        derivatives (``jacobian``) are those of the same bilinear patch.
+        """
         n_rows, n_cols = self.shape
         rows = np.minimum(np.maximum(np.asarray(rows, dtype=float).reshape(-1), 0.0), n_rows - 1.0)
         cols = np.minimum(np.maximum(np.asarray(cols, dtype=float).reshape(-1), 0.0), n_cols - 1.0)
         r0 = np.minimum(rows.astype(int), n_rows - 2)
         c0 = np.minimum(cols.astype(int), n_cols - 2)
-        fr = rows - r0
-        fc = cols - c0
-        # The four map pixels around each point in one gather (N, 4, 2): few points
-        # per call, so numpy's per-call cost is what counts.
+        fr = (rows - r0)[:, None]
+        fc = (cols - c0)[:, None]
         q = np.take(self.map_uv.reshape(-1, 2), (r0 * n_cols + c0)[:, None] + (0, 1, n_cols, n_cols + 1),
                     axis=0).astype(float)
-        w = np.empty((len(rows), 4))
-        w[:, 0] = (1.0 - fr) * (1.0 - fc)
-        w[:, 1] = (1.0 - fr) * fc
-        w[:, 2] = fr * (1.0 - fc)
-        w[:, 3] = fr * fc
-        return np.einsum("nk,nkd->nd", w, q)
+        top = q[:, 0] + fc * (q[:, 1] - q[:, 0])
+        bot = q[:, 2] + fc * (q[:, 3] - q[:, 2])
+        uv = top + fr * (bot - top)
+        if not jacobian:
+            return uv, None, None
+        d_col = (q[:, 1] - q[:, 0]) + fr * ((q[:, 3] - q[:, 2]) - (q[:, 1] - q[:, 0]))
+        return uv, d_col, bot - top
 
     def locate(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where strip positions are: the raw pixels they sampled and those pixels' rays on the plane.
@@ -174,9 +183,8 @@ class StripWarp:
             # A map made for this pose (or moved exactly with it): the grid points
             # are the rays' to the map's own interpolation error (< 0.02 px).
             return self.sampled_uv(rows, cols), self.plane_points(rows, cols)
-        n = len(rows)
-        uv3 = self.sampled_uv(np.concatenate([rows, rows, rows + 1.0]), np.concatenate([cols, cols + 1.0, cols]))
-        uv, J_c, J_r = uv3[:n], uv3[n:2 * n] - uv3[:n], uv3[2 * n:] - uv3[:n]
+        # The map's derivatives (its bilinear patch's) as the Jacobian of the projection.
+        uv, J_c, J_r = self._bilinear(rows, cols, jacobian=True)
         e = uv - self.raw_uv(rows, cols)
         # The map's Jacobian is regular wherever it images the plane (its
         # determinant is the pixel area ratio, ~1): no division guard.

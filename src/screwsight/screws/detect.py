@@ -18,9 +18,8 @@ grayscale image with ``TM_CCORR_NORMED``; candidates by Eq. 1,
    the predicted positions of screws already seen in earlier frames;
 3. at each seed, zero-mean NCC (``TM_CCOEFF_NORMED``) against a bank of
    templates (head sizes, cross rotations, dark or bright ground, glare) on
-   a 5x5 neighbourhood -- all seeds' patches in one gather, on a
-   checkerboard of the templates' pixels, the 48 templates through the 15
-   dimensions they span (:class:`_TemplateSet`) --,
+   a 5x5 neighbourhood -- all seeds' patches in one gather, the 48
+   templates through the 15 dimensions they span (:class:`_TemplateSet`) --,
    the best template and a quadratic subpixel peak; accepted above an
    absolute threshold (lower for predicted screws); then centred on the cross;
 4. the right image: the same strip grid seen by the right camera (its map
@@ -522,17 +521,10 @@ def _templates(res_m: float, head_diameter_m: float) -> _Templates:
     kinds = [t.kind for t in bank]
     r_px = head_diameter_m / 2 / res_m
     # One mask for the whole bank (1.25 nominal head radii): one gather of
-    # the image patches and one matrix product score every template. Its
-    # pixels on a checkerboard (110 of 221): the bank scores and places the
-    # seeds to the pixel, the positions come from the cross searches on the
-    # whole head, and a 13 px head with 2 px cross bars keeps every bar in
-    # every row and column. (On the 60 replayed fig7 passes of scenes 1-9 and
-    # default: map errors equal to 1e-3 mm, recall the same or one screw more,
-    # precision 1.000; the bank's stage 0.39 -> 0.30 ms.)
+    # the image patches and one matrix product score every template.
     yy, xx = np.mgrid[0:tsize, 0:tsize]
     rad = np.hypot(xx - (tsize - 1) / 2.0, yy - (tsize - 1) / 2.0).ravel()
-    chk = ((yy + xx) % 2 == 0).ravel()
-    idx = np.flatnonzero((rad <= 1.25 * r_px) & chk)
+    idx = np.flatnonzero(rad <= 1.25 * r_px)
     bank_set = _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in bank]),
                                np.column_stack([yy.ravel()[idx], xx.ravel()[idx]]))
     # For the right image: the cross alone, inside the head (0.9 radii). The
@@ -544,6 +536,7 @@ def _templates(res_m: float, head_diameter_m: float) -> _Templates:
                                 np.column_stack([yy.ravel()[idx_in], xx.ravel()[idx_in]]))
     # The same on a checkerboard for the cross search's coarse stage (it only
     # picks where the fine stage looks).
+    chk = ((yy + xx) % 2 == 0).ravel()
     idx_ck = np.flatnonzero((rad <= 0.9 * r_px) & chk)
     cross_sparse = _TemplateSet.of(np.stack([t.image.ravel()[idx_ck] for t in bank if t.kind == "glare"]),
                                    np.column_stack([yy.ravel()[idx_ck], xx.ravel()[idx_ck]]))
@@ -1043,9 +1036,10 @@ class ScrewDetector:
 
         Coarse to fine: the cross's score is smooth over a few pixels (a
         13 px head), so the +-5 px square is scored every 2 px (25 places,
-        ``_cross_coarse``, on a checkerboard of the cross's pixels), then pixel by pixel on the 5 x 5 around the best
-        of those (``_cross_fine``, kept inside the square): 50 places for
-        121. On the 1270 detector calls of fig7's scenes 1-6 (10 and 30/m)
+        ``_cross_coarse``, on a checkerboard of the cross's pixels:
+        ``_cross_sparse``), then pixel by pixel on the 5 x 5 around the best
+        of those (``_cross_fine``, kept inside the square, the whole cross):
+        50 places for 121. On the 1270 detector calls of fig7's scenes 1-6 (10 and 30/m)
         it found the whole square's best place for 5904 of the 5907
         candidates.
         """

@@ -6,8 +6,8 @@ import pytest
 
 from lgs_synth import assert_face_height_found, camera_below, member, render_pair, screwed_face_view
 from screwsight.lgs import locate_member, member_errors
-from screwsight.lgs.robust import (RobustParams, _gradients, _mask_heads, _running_median, find_edges, find_pairs,
-                                   _partner_seeds, find_partner_edges, find_partner_pairs, refine_edge,
+from screwsight.lgs.robust import (PartnerPairs, RobustParams, _gradients, _mask_heads, _running_median, find_edges,
+                                   find_pairs, _partner_seeds, find_partner_edges, find_partner_pairs, refine_edge,
                                    refine_edges)
 from screwsight.sim.camera import bumblebee2_rig
 
@@ -109,7 +109,7 @@ def test_batched_partner_search_is_the_one_by_one_search():
     partners = find_partner_edges(strong, grads[1], grads[2], (-40.0, 40.0), p)
     assert partners
     loop, taken = [], {1.0: 0, -1.0: 0}
-    for side, seed in _partner_seeds(strong, grads[1], grads[2], (-40.0, 40.0), p):
+    for side, _, seed in _partner_seeds(strong, grads[1], grads[2], (-40.0, 40.0), p):
         e = refine_edge(seed(), grads[1], grads[2], p) if taken[side] < p.max_partners_per_side else None
         if (e is not None and e.length >= 0.5 * p.min_edge_px and e.residual_px <= p.max_edge_residual_px
                 and e.contrast >= p.min_contrast):
@@ -127,6 +127,83 @@ def test_batched_partner_search_is_the_one_by_one_search():
         for q1, q2 in zip(single, mine):
             assert q1.width_px == q2.width_px and q1.overlap == q2.overlap
             assert np.array_equal(q1.centre_p, q2.centre_p)
+
+
+def _strips_image(seed=0):
+    """Five bright faces 10-18 px wide across the centre at 30 deg, each between a dark side and a side only
+    12-16 grey levels darker (a dim edge); 2x2 supersampled, sensor noise 2."""
+    import cv2
+
+    H, W, ss = 480, 640, 2
+    vv, uu = np.mgrid[0:H * ss, 0:W * ss]
+    u = (uu + 0.5) / ss - 0.5
+    v = (vv + 0.5) / ss - 0.5
+    c = np.array([(W - 1) / 2.0 + 3.3, (H - 1) / 2.0 - 2.1])
+    t = np.deg2rad(30.0)
+    off = -(u - c[0]) * np.sin(t) + (v - c[1]) * np.cos(t)
+    img = np.full(off.shape, 60.0)
+    for o, w, dim in ((-70, 12, 14), (-30, 16, 12), (5, 14, 16), (45, 10, 13), (80, 18, 15)):
+        img = np.where((off > o) & (off <= o + w), 130.0, img)
+        img = np.where((off > o + w) & (off <= o + w + 6), 130.0 - dim, img)
+    img = img.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    img = cv2.GaussianBlur(img, (0, 0), 0.8) + np.random.default_rng(seed).normal(0, 2.0, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def test_lazy_partner_pairs_are_the_nearest_of_the_whole_search():
+    """The partner search asked for its first k pairs gives the k nearest of
+    the whole search (the same pairs, to the last bits of a sum: its seeds
+    are refined in other batches), refining fewer seeds for fewer pairs."""
+    import itertools
+
+    img = _strips_image()
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    known = find_pairs(edges, p)
+    c = np.array([319.5, 239.5])
+    whole = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
+    every = list(whole)
+    assert len(every) >= 2
+    assert [q.distance_to(c) for q in every] == sorted(q.distance_to(c) for q in every)
+    assert [(q.width_px, q.overlap) for q in every] == [
+        (q.width_px, q.overlap) for q in find_partner_pairs(edges, grads[1], grads[2], c, 96.0, known, p)]
+
+    def refined(pp):
+        return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
+
+    for k in range(1, len(every) + 1):
+        lazy = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
+        first = list(itertools.islice(lazy, k))
+        assert len(first) == k
+        for a, b in zip(first, every):
+            assert np.abs(a.centre_segment() - b.centre_segment()).max() < 1e-9
+            assert abs(a.width_px - b.width_px) < 1e-9
+        if k == 1:
+            assert refined(lazy) < refined(whole)
+
+
+def test_early_stopped_band_search_decides_as_the_full_one():
+    """``match_band(below=...)``: a band whose sections mostly peak under
+    ``below`` stops after a majority of them, and its ``finish`` gives the
+    full search's result; a band that reaches ``below`` is searched in full,
+    with the full search's result."""
+    from screwsight.lgs.robust import match_band
+
+    left, right = _textured_pair(480, 640, 20.3)
+    p = RobustParams()
+    cp, cd = np.array([320.0, 240.0]), np.array([np.cos(0.4), np.sin(0.4)])
+    args = (left, right, None, None, cp, cd, (-250.0, 250.0), 12.0, p)
+    # Out of range of the true 20.3 px: no section matches; in range: all do.
+    for d_range, stops in (((40.0, 100.0), True), ((12.0, 72.0), False)):
+        full = match_band(*args, d_range, coarse_only=True)
+        got = match_band(*args, d_range, coarse_only=True, below=p.min_band_zncc)
+        assert bool(got.extras.get("below")) == stops
+        if stops:
+            assert np.isnan(got.coarse_zncc) and full.coarse_zncc < p.min_band_zncc
+            got = got.extras["finish"]()
+        assert got.coarse_zncc == pytest.approx(full.coarse_zncc, abs=1e-12)
+        assert got.coarse_disparity == full.coarse_disparity
 
 
 def test_running_median_is_the_median_filter():

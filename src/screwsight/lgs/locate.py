@@ -15,7 +15,9 @@ ground truth's ``start``/``end``.
 from __future__ import annotations
 
 import functools
+import itertools
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,8 +27,8 @@ from ..member import MemberEstimate
 from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
-from .robust import (RobustParams, _gradients, _sobel, find_edges, find_pairs, find_partner_pairs, match_band,
-                     refine_edges)
+from .robust import (BandMatch, Pair, PartnerPairs, RobustParams, _gradients, _sobel, find_edges, find_pairs,
+                     match_band, refine_edges)
 
 __all__ = [
     "MemberEstimate",
@@ -365,12 +367,14 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     # Tier 2, only when the Hough edges' pairs give no member: pairs of an
     # edge near the centre and a partner searched for it along its normal
     # (a dim edge, or one broken by a crossing duct, that the Hough seeds
-    # missed).
-    partners = None if near else find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
-    if not pairs and not partners:
+    # missed). Lazy: each pair is searched for when the tries below ask for
+    # it (they stop at the first member, or after max_candidates).
+    partners = None if near else PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params)
+    asked = [] if near else list(itertools.islice(partners, 1))  # the partner pairs taken from it so far
+    if not pairs and not asked:
         return _not_found(f"{len(edges)} long edges but no member-like pair of parallel edges", "robust",
                           horizontal, timings, lines=lines)
-    if not near and not partners:
+    if not near and not asked:
         return _not_found(f"no member-like pair of edges within {max_d:.0f} px of the image centre", "robust",
                           horizontal, timings, lines=lines)
     # Clean pairs (both edges straight to a fraction of a pixel) first.
@@ -382,10 +386,8 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     prm_edges = RobustParams(**{**prm.__dict__, "outlier_halo_px": 0.0})
     t = time.perf_counter()
     verified: list[dict] = []
-    rejected: list[str] = []
+    rejected: list = []  # why each candidate failed: str, or a function that says it (made only if needed)
     surfaces_z: list[float] = []  # heights (base z, m) of the bands measured as one surface
-    refined_pair: dict[int, tuple] = {}  # id(pair) -> its two edges refined in a batch
-    repaired: dict[int, object] = {}  # id(pair) -> the Pair of those two edges (None: no longer a pair)
     # The refined edges of a pair are paired again with looser overlap rules
     # (the refinement's extent is the longest run, shorter than the seed's).
     params_refined = RobustParams(**{**params.__dict__, "min_overlap_frac": 0.3,
@@ -402,7 +404,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         for sgn in (1.0, -1.0):
             side = match_band(fl, fr, None, None, rp.centre_p + sgn * (half + 1.0 + hs) * cn_, rp.centre_d,
                               rp.overlap, hs, prm, (prm.min_disparity_px, bm.coarse_disparity + 2.0), 0.0,
-                              coarse_only=True)
+                              coarse_only=True, below=params.min_band_zncc)
             if side.coarse_zncc >= params.min_band_zncc:
                 relief.append(bm.coarse_disparity - side.coarse_disparity)
                 if relief[-1] >= params.min_relief_px:
@@ -483,37 +485,30 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         # wider than a member) has had a false match picked in range.
         if d_lo > prm.min_disparity_px + 3.0:
             far = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm,
-                             (prm.min_disparity_px, d_lo), excl, coarse_only=True)
+                             (prm.min_disparity_px, d_lo), excl, coarse_only=True, below=bm.coarse_zncc)
             if far.coarse_zncc > bm.coarse_zncc:
                 return (f"the band matches better farther than its width allows (ZNCC {far.coarse_zncc:.2f} at "
                         f"{far.coarse_disparity:.0f} px, {bm.coarse_zncc:.2f} at {bm.coarse_disparity:.0f} px)")
         return q, v, inl, P, seg, source
 
     best_dist = np.inf
-    # The None marks where tier 2 joins the queue (found only when needed).
-    queue = [(0, p) for p in clean] + [(1, p) for p in rest] + [(2, None)]
     tried = [0, 0, 0]
-    for tier, rp in queue:
-        if rp is None:
-            if verified:
-                break
-            if partners is None:
-                partners = find_partner_pairs(edges, gxl, gyl, centre, max_d, pairs, params)
-            queue.extend((2, p) for p in partners)
-            # Their edges' second refinement (below) in one batch: the
-            # candidates are tried nearest first, so these are the ones that
-            # can be (a failing view tries them all).
-            first = partners[:params.max_candidates]
-            both = [e for p in first for e in (p.a, p.b)]
-            done = refine_edges(both, gxl, gyl, params, [_overlap_on(e, p) for p in first for e in (p.a, p.b)])
-            refined_pair = {id(p): (done[2 * i], done[2 * i + 1]) for i, p in enumerate(first)}
-            # And their pairs in one call (with two edges the "nothing between"
-            # test has nothing to test: the pairs of [a1, b1, a2, b2, ...]
-            # without it, (a_i, b_i) picked out, are those of each [a_i, b_i]).
-            two = [e for ab in refined_pair.values() if None not in ab for e in ab]
-            got = {(id(q.a), id(q.b)): q for q in find_pairs(two, params_refined, between_test=False)}
-            repaired = {k: got.get((id(ab[0]), id(ab[1]))) for k, ab in refined_pair.items() if None not in ab}
-            continue
+
+    def _queue() -> Iterator[tuple[int, Pair]]:
+        """(tier, pair) to try, in order."""
+        nonlocal partners
+        yield from ((0, p) for p in clean)
+        yield from ((1, p) for p in rest)
+        if verified:
+            return
+        # A partner pair is searched for only while it can still be tried.
+        if partners is None:
+            partners = PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params)
+        more = itertools.chain(asked, partners)
+        while tried[2] < params.max_candidates and (p := next(more, None)) is not None:
+            yield 2, p
+
+    for tier, rp in _queue():
         if tried[tier] >= params.max_candidates:
             continue
         dist_c = rp.distance_to(centre)
@@ -525,18 +520,12 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             break  # a clean pair was verified: no need for the rest
         tried[tier] += 1
         # Second, full-density refinement of the two edges over the pair's overlap.
-        if id(rp) in refined_pair:
-            a, b = refined_pair[id(rp)]
-        else:
-            a, b = refine_edges([rp.a, rp.b], gxl, gyl, params, [_overlap_on(rp.a, rp), _overlap_on(rp.b, rp)])
+        a, b = refine_edges([rp.a, rp.b], gxl, gyl, params, [_overlap_on(rp.a, rp), _overlap_on(rp.b, rp)])
         if a is None or b is None:
             rejected.append("edge refinement failed")
             continue
-        if id(rp) in repaired:
-            rp = repaired[id(rp)]
-        else:
-            rr_ = find_pairs([a, b], params_refined, between_test=False)
-            rp = rr_[0] if rr_ else None
+        rr_ = find_pairs([a, b], params_refined, between_test=False)
+        rp = rr_[0] if rr_ else None
         if rp is None:
             rejected.append("refined edges no longer a pair")
             continue
@@ -550,9 +539,11 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         d_hi = min(prm.max_disparity_px, BAND_PRIOR[1] * geom.B * rp.width_px / min(widths))
         excl = params.screw_strip_frac * rp.width_px
         bm = match_band(fl, fr, None, None, rp.centre_p, rp.centre_d, rp.overlap, half, prm, (d_lo, d_hi), excl,
-                        coarse_only=True)
+                        coarse_only=True, below=params.min_band_zncc)
         if not (bm.coarse_zncc >= params.min_band_zncc):
-            rejected.append(f"the band matches the right image poorly (ZNCC {bm.coarse_zncc:.2f})")
+            # A band's score is quoted only when nothing is found; a search
+            # stopped as soon as the score was sure to fail finishes then.
+            rejected.append(functools.partial(_poor_match, bm))
             continue
         # 2. A member hangs below what is beside it (its own sides, the
         # channels, the slab): beside at least one of its edges the view goes
@@ -608,7 +599,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                 surfaces_z.append(float(got[0][2]))
     timings["stereo"] = (time.perf_counter() - t) * 1e3
     if not verified:
-        why = "; ".join(sorted(set(rejected))) or "no candidate near the centre"
+        why = "; ".join(sorted({r if isinstance(r, str) else r() for r in rejected})) or "no candidate near the centre"
         return _not_found(f"no member-like candidate passed the stereo checks ({why})", "robust", horizontal,
                           timings, lines=lines)
     # The LGS is the lowest thing of the ceiling (the boards are gone; the
@@ -653,6 +644,14 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                 [best["a"].residual_px, best["b"].residual_px], "disparity": best["bm"].coarse_disparity,
                 "depth_from": best["source"]},
     )
+
+
+def _poor_match(bm: BandMatch) -> str:
+    """The reason for a band whose coarse match (``BandMatch``) scores under ``min_band_zncc``, with its score
+    (from the search's other sections where it stopped early: ``match_band``'s ``below``)."""
+    if bm.extras.get("below"):
+        bm = bm.extras["finish"]()
+    return f"the band matches the right image poorly (ZNCC {bm.coarse_zncc:.2f})"
 
 
 def _above_at(geom: _Geometry, z_m: float, ends: np.ndarray, d_px: np.ndarray) -> bool:

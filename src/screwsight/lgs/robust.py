@@ -46,6 +46,7 @@ __all__ = [
     "find_pairs",
     "find_partner_edges",
     "find_partner_pairs",
+    "PartnerPairs",
     "match_band",
     "sample_image",
 ]
@@ -361,26 +362,39 @@ class EdgeLine:
         return (np.asarray(pts, float).reshape(-1, 2) - self.p) @ self.d
 
 
-def sample_image(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at ``pts`` (..., 2) ``(u, v)`` px; NaN outside."""
+def sample_image(img: np.ndarray, pts) -> np.ndarray:
+    """Bilinear samples of a float32 image at ``pts``; NaN outside.
+
+    ``pts``: (..., 2) ``(u, v)`` px, or a pair ``(u, v)`` of float32 arrays
+    of one shape (the maps of :func:`_shifted`); the samples have the shape
+    of the points.
+    """
     import cv2
 
-    pts = np.asarray(pts, dtype=np.float32)
-    shape = pts.shape[:-1]
-    flat = pts.reshape(-1, 2)
-    n = len(flat)
+    if isinstance(pts, tuple):
+        # Two CV_32FC1 maps, contiguous: the same samples as the points
+        # interleaved (cv2.remap reads the same coordinates either way).
+        u, v = pts
+        shape = u.shape
+        maps = (np.ascontiguousarray(u, np.float32).reshape(-1), np.ascontiguousarray(v, np.float32).reshape(-1))
+    else:
+        pts = np.asarray(pts, dtype=np.float32)
+        shape = pts.shape[:-1]
+        # One interleaved CV_32FC2 map (two strided CV_32FC1 views would be copied first).
+        maps = (np.ascontiguousarray(pts.reshape(-1, 2)), None)
+    n = len(maps[0])
     if n == 0:
         return np.zeros(shape, np.float32)
     # cv2.remap wants maps under 32767 rows and columns: fold into rows of
     # 4096, the remainder as one short row (each sample is computed on its
-    # own either way), given as one interleaved CV_32FC2 map (two strided
-    # CV_32FC1 views would be copied first).
-    flat = np.ascontiguousarray(flat)
+    # own either way).
     full = n - n % 4096
     out = np.empty(n, np.float32)
     for a, b, cols in ((0, full, 4096), (full, n, n - full)):
         if b > a:
-            cv2.remap(img, flat[a:b].reshape(-1, cols, 2), None, cv2.INTER_LINEAR, dst=out[a:b].reshape(-1, cols),
+            m1 = maps[0][a:b].reshape(-1, cols, 2) if maps[1] is None else maps[0][a:b].reshape(-1, cols)
+            m2 = None if maps[1] is None else maps[1][a:b].reshape(-1, cols)
+            cv2.remap(img, m1, m2, cv2.INTER_LINEAR, dst=out[a:b].reshape(-1, cols),
                       borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
     return out.reshape(shape)
 
@@ -1002,22 +1016,23 @@ def _zncc_rows(L: np.ndarray, R: np.ndarray) -> np.ndarray:
     return _zncc_batch(np.asarray(L)[None], np.asarray(R, float)[None])[0]
 
 
-def _shifted(P: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Points ``P`` (..., 2) moved by ``-d`` along u (``d`` broadcasts against ``P[..., 0]``), float32.
+def _shifted(P: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``P`` (..., 2) moved by ``-d`` along u (``d`` broadcasts against ``P[..., 0]``): their ``u`` and
+    ``v``, each a float32 array of the broadcast shape, the maps :func:`sample_image` samples at.
 
-    The values of ``P - [d, 0]`` computed in float64 and cast to float32
-    (what :func:`sample_image` samples at).
+    The values of ``P - [d, 0]`` computed in float64 and cast to float32.
     """
-    # float64 arithmetic, rounded once into float32, written straight into
-    # the interleaved map (the float64 loop casts each result as it stores
-    # it: the same values as a float64 array cast afterwards, with neither
-    # that array nor a stacking copy: 3x faster on the face match's per-chunk
-    # maps, as fast on the coarse search's broadcast ones).
+    # float64 arithmetic, rounded once into float32 (the float64 loop casts
+    # each result as it stores it: the same values as a float64 array cast
+    # afterwards). Two contiguous maps rather than one interleaved: the
+    # casting stores and cv2.remap's reads are 15-25 % faster, the samples
+    # the same.
     shape = np.broadcast_shapes(P.shape[:-1], np.shape(d))
-    out = np.empty(shape + (2,), np.float32)
-    np.subtract(P[..., 0], d, out=out[..., 0], casting="unsafe")
-    out[..., 1] = P[..., 1].astype(np.float32)
-    return out
+    u = np.empty(shape, np.float32)
+    np.subtract(P[..., 0], d, out=u, casting="unsafe")
+    v = np.empty(shape, np.float32)
+    v[...] = P[..., 1].astype(np.float32)
+    return u, v
 
 
 def _zncc_template(L: np.ndarray) -> tuple:
@@ -1033,11 +1048,12 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
 
     ``template``: :func:`_zncc_template` of ``L``, when already computed."""
     fL, nL, all_fL, Lz, sL, sLL = template if template is not None else _zncc_template(L)
-    # All of R finite (the usual case) is one sum finite: the samples are
-    # grey levels or NaN (outside the image), so no sum of them overflows.
-    all_fR = math.isfinite(float(np.sum(R)))
     R = np.asarray(R, float)
-    if all_fR:
+    # All of R finite (the usual case) is all its row sums finite: the
+    # samples are grey levels or NaN (outside the image), so no sum of them
+    # overflows.
+    sR = R.sum(2)
+    if math.isfinite(float(sR.sum())):
         # Nothing missing on the right: the template's own sums once per
         # template, not once per shift (the same values).
         n = np.broadcast_to(nL.astype(float)[:, None], R.shape[:2])
@@ -1045,7 +1061,8 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
         # Sums of products by einsum and BLAS, without (K, N, M) temporaries
         # (5x faster on the coarse search's 250k samples; they differ from
         # pairwise sums by ~1e-15 relative).
-        sR, sRR, sLR = Rz.sum(2), np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
+        sR = sR if all_fL else Rz.sum(2)
+        sRR, sLR = np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
     else:
         # Some right samples missing (a shift past the image's side): the
         # sums over the samples finite on both sides, the template's sums
@@ -1069,13 +1086,20 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
     return z
 
 
+#: ``match_band``'s early stop (``below``) searches in two batches only where the first pass samples this many
+#: points or more (a band 500 px long and about 10 px wide over a 60-disparity prior); under that, the overhead of a
+#: second batch (about 0.2 ms) costs more than the sections it can save.
+EARLY_STOP_MIN_SAMPLES = 100_000
+
+
 def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_gy: np.ndarray,
                centre_p: np.ndarray,
                centre_d: np.ndarray, s_range: tuple[float, float], half_width_px: float,
                params: RobustParams = RobustParams(), d_range: tuple[float, float] | None = None,
                exclude_centre_px: float = 0.0, coarse_only: bool = False,
                head_radius_px: float = 0.0,
-               give_up: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> BandMatch:
+               give_up: Callable[[np.ndarray, np.ndarray], bool] | None = None,
+               below: float | None = None) -> BandMatch:
     """Disparity along a band of the rectified pair.
 
     1. Coarse: ZNCC of the whole band (every 4th px along it) against the
@@ -1124,6 +1148,21 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         1.5 px of its integer start). True stops there, without chunk
         disparities and with ``extras["given_up"]`` True: the locator's test
         of whether a band can be nearer than some depth, without measuring it.
+    below : float, optional
+        Only whether the band's score (``coarse_zncc``, the median of the
+        sections' peaks) reaches this much is wanted where it does not: the
+        coarse stage searches a strict majority of the sections first and
+        stops there when enough of them peak under ``below`` for the median
+        to be under it whatever the rest give (in a search of
+        ``EARLY_STOP_MIN_SAMPLES`` samples or more; a smaller one is one
+        batch). That result has ``coarse_zncc`` and ``coarse_disparity``
+        NaN, ``extras["below"]`` True, and ``extras["finish"]`` a function
+        that searches the other sections and returns the full coarse result
+        (the locator's reason for a band rejected, quoted only when nothing
+        is found). The wide bands of pairs that are no member (another
+        member's edge and a channel's, 30-70 px apart) span 60-150
+        disparities: this saves 25-40 % of those that fail (2 or 3 of 4 or 5
+        sections searched).
 
     Returns
     -------
@@ -1145,73 +1184,94 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         return empty
     nsec = max(1, int(round((s1 - s0) / params.section_px)))
     sec_edges = np.linspace(s0, s1, nsec + 1)
-    sec_d, sec_z = [], []
     # Every ``coarse_step_px``-th disparity first, then the integers around
     # the best of them (a band blurred by 1 px has a ZNCC peak several px
     # wide, so the peak is not stepped over).
     step = max(1, int(params.coarse_step_px))
     ds1 = ds[::step]
     secs = [np.arange(a0, a1 + 1e-9, params.coarse_along_px) for a0, a1 in zip(sec_edges[:-1], sec_edges[1:])]
-    if len({len(sc) for sc in secs}) == 1:
-        # Sections of equal length: the first pass of all of them at once
-        # (the same samples and row sums as one section at a time).
-        SC = np.stack(secs)
-        Pc_all = (centre_p + SC[:, :, None, None] * centre_d + r[None, None, :, None] * cn).reshape(nsec, -1, 2)
-        Lc_all = sample_image(left, Pc_all)
-        tmpl = _zncc_template(Lc_all)
-        z_all = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds1[None, :, None])), tmpl)
-    else:
-        z_all = None
-    if z_all is not None and step > 1:
-        # The second pass of all sections at once too: the integers beside
-        # each section's best (clipped to the range: a repeated disparity at
-        # its ends gives the same sample and leaves the first best first).
-        fin1 = np.isfinite(z_all).any(axis=1)
-        c1 = ds1[np.argmax(np.where(np.isnan(z_all), -np.inf, z_all), axis=1)]
-        ds2 = np.clip(c1[:, None] + np.arange(1 - step, step)[None, :], ds[0], ds[-1])
-        z2 = _zncc_batch(Lc_all, sample_image(right, _shifted(Pc_all[:, None], ds2[:, :, None])), tmpl)
-        k2 = np.argmax(np.where(np.isnan(z2), -np.inf, z2), axis=1)
-        hit = fin1 & np.isfinite(z2).any(axis=1)
-        rows = np.arange(nsec)
-        sec_d = list(np.where(hit, ds2[rows, k2], np.nan))
-        sec_z = list(np.where(hit, z2[rows, k2], np.nan))
-    else:
-        for i, sc in enumerate(secs):
-            if z_all is not None:
-                Pc, Lc, z = Pc_all[i], Lc_all[i], z_all[i]
-            else:
-                Pc = (centre_p + sc[:, None, None] * centre_d + r[None, :, None] * cn).reshape(-1, 2)
-                Lc = sample_image(left, Pc)
-                Q = _shifted(Pc[None, :, :], ds1[:, None])
-                z = _zncc_rows(Lc, sample_image(right, Q))
+
+    def sections(idx: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """The best disparity and its ZNCC (NaN where none) of the sections ``idx``, (len(idx),) each."""
+        sub = [secs[i] for i in idx]
+        if len({len(sc) for sc in sub}) == 1:
+            # Sections of equal length at once (the same samples and row sums
+            # as one section at a time): the first pass, then the integers
+            # beside each section's best (clipped to the range: a repeated
+            # disparity at its ends gives the same sample and leaves the
+            # first best first).
+            SC = np.stack(sub)
+            Pc = (centre_p + SC[:, :, None, None] * centre_d + r[None, None, :, None] * cn).reshape(len(idx), -1, 2)
+            Lc = sample_image(left, Pc)
+            tmpl = _zncc_template(Lc)
+            z1 = _zncc_batch(Lc, sample_image(right, _shifted(Pc[:, None], ds1[None, :, None])), tmpl)
+            fin1 = np.isfinite(z1).any(axis=1)
+            k1 = np.argmax(np.where(np.isnan(z1), -np.inf, z1), axis=1)
+            rows = np.arange(len(idx))
+            if step == 1:
+                return np.where(fin1, ds1[k1], np.nan), np.where(fin1, z1[rows, k1], np.nan)
+            ds2 = np.clip(ds1[k1][:, None] + np.arange(1 - step, step)[None, :], ds[0], ds[-1])
+            z2 = _zncc_batch(Lc, sample_image(right, _shifted(Pc[:, None], ds2[:, :, None])), tmpl)
+            k2 = np.argmax(np.where(np.isnan(z2), -np.inf, z2), axis=1)
+            hit = fin1 & np.isfinite(z2).any(axis=1)
+            return np.where(hit, ds2[rows, k2], np.nan), np.where(hit, z2[rows, k2], np.nan)
+        out_d, out_z = [], []
+        for sc in sub:
+            Pc = (centre_p + sc[:, None, None] * centre_d + r[None, :, None] * cn).reshape(-1, 2)
+            Lc = sample_image(left, Pc)
+            z = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None, :, :], ds1[:, None])))
+            dsk = ds1
             if np.any(np.isfinite(z)) and step > 1:
                 k = int(np.nanargmax(z))
-                ds2 = ds[(ds >= ds1[k] - step + 1) & (ds <= ds1[k] + step - 1)]
-                Q = _shifted(Pc[None, :, :], ds2[:, None])
-                z, dsk = _zncc_rows(Lc, sample_image(right, Q)), ds2
-            else:
-                dsk = ds1
+                dsk = ds[(ds >= ds1[k] - step + 1) & (ds <= ds1[k] + step - 1)]
+                z = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None, :, :], dsk[:, None])))
             if np.any(np.isfinite(z)):
                 k = int(np.nanargmax(z))
-                sec_d.append(float(dsk[k]))
-                sec_z.append(float(z[k]))
+                out_d.append(float(dsk[k]))
+                out_z.append(float(z[k]))
             else:
-                sec_d.append(np.nan)
-                sec_z.append(np.nan)
-    sec_d, sec_z = np.array(sec_d, float), np.array(sec_z, float)
-    if not np.any(np.isfinite(sec_z)):
-        return empty
-    # The medians of the finite values (np.nanmedian's, without its overhead).
-    fin = np.isfinite(sec_z)
-    coarse_z = float(_median(sec_z[fin]))
-    good_sec = fin & (sec_z >= params.min_band_zncc)
-    coarse = float(_median(sec_d[good_sec] if good_sec.any() else sec_d[np.isfinite(sec_d)]))
-    if coarse_z < params.min_band_zncc:
-        return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
-                         extras={"sigma": np.zeros(0), "aperture": np.zeros(0)})
-    if coarse_only:
-        return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
-                         extras={"sigma": np.zeros(0), "aperture": np.zeros(0)})
+                out_d.append(np.nan)
+                out_z.append(np.nan)
+        return np.array(out_d, float), np.array(out_z, float)
+
+    def scored(sec_d: np.ndarray, sec_z: np.ndarray) -> BandMatch:
+        """The coarse result of the sections' peaks (``empty`` where none matches)."""
+        if not np.any(np.isfinite(sec_z)):
+            return empty
+        # The medians of the finite values (np.nanmedian's, without its overhead).
+        fin = np.isfinite(sec_z)
+        good_sec = fin & (sec_z >= params.min_band_zncc)
+        return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0),
+                         float(_median(sec_d[good_sec] if good_sec.any() else sec_d[np.isfinite(sec_d)])),
+                         float(_median(sec_z[fin])), extras={"sigma": np.zeros(0), "aperture": np.zeros(0)})
+
+    # With ``below``: first the fewest sections that can decide the median
+    # (a strict majority), the rest only where they do not; a search too
+    # small for the second batch's overhead to pay is one batch.
+    small = nsec * len(ds1) * len(r) * len(secs[0]) < EARLY_STOP_MIN_SAMPLES
+    first = list(range(nsec)) if below is None or small else list(range(nsec // 2 + 1))
+    sec_d, sec_z = sections(first)
+    if len(first) < nsec:
+        rest = list(range(len(first), nsec))
+        fin = np.isfinite(sec_z)
+        if np.sum(fin & (sec_z < below)) >= (fin.sum() + len(rest)) // 2 + 1:
+            # The median is under ``below`` whatever the other sections give
+            # (were some of them without a match, fewer would be needed).
+
+            def finish() -> BandMatch:
+                d2, z2 = sections(rest)
+                return scored(np.concatenate([sec_d, d2]), np.concatenate([sec_z, z2]))
+
+            return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), float("nan"), float("nan"),
+                             extras={"sigma": np.zeros(0), "aperture": np.zeros(0), "below": True,
+                                     "finish": finish})
+        d2, z2 = sections(rest)
+        sec_d, sec_z = np.concatenate([sec_d, d2]), np.concatenate([sec_z, z2])
+    got = scored(sec_d, sec_z)
+    if coarse_only or not (got.coarse_zncc >= params.min_band_zncc):
+        return got
+    coarse, coarse_z = got.coarse_disparity, got.coarse_zncc
+    good_sec = np.isfinite(sec_z) & (sec_z >= params.min_band_zncc)
     # The member's disparity is smooth along it: fit a line to the good
     # sections' disparities (position along the band -> disparity).
     sec_mid = 0.5 * (sec_edges[:-1] + sec_edges[1:])
@@ -1277,7 +1337,6 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     hit = np.isfinite(Zk).any(axis=1) & (zbest >= params.min_zncc)
     d_int[hit] = shifts[np.flatnonzero(hit), kbest[hit]]
     d = np.where(np.isfinite(d_int), d_int, pred)
-    zncc = np.full(nchunk, np.nan)
     good = np.zeros(nchunk, dtype=bool)
     for _ in range(5):
         Q = _shifted(P, d[:, None])
@@ -1319,13 +1378,14 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     with np.errstate(invalid="ignore", divide="ignore"):
         aperture = np.abs(sxy) / sxx
     sigma = np.sqrt(sigma ** 2 + (params.epipolar_sigma_px * aperture) ** 2)
-    # ZNCC at the final disparity, for the record and a sanity gate.
-    for k in range(nchunk):
-        m = ok[k]
-        if m.sum() >= 30:
-            a_, b_ = Lf[k, m] - Lf[k, m].mean(), Rv[k, m] - Rv[k, m].mean()
-            den_ = np.sqrt((a_ @ a_) * (b_ @ b_))
-            zncc[k] = (a_ @ b_) / den_ if den_ > 0 else np.nan
+    # ZNCC at the final disparity, for the record and a sanity gate (every
+    # chunk at once over its samples ``ok``: sums in another order than one
+    # chunk at a time, equal to ~1e-16).
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a_ = np.where(ok, Lf - np.where(ok, Lf, 0).sum(1, keepdims=True) / n[:, None], 0.0)
+        b_ = np.where(ok, Rv - np.where(ok, Rv, 0).sum(1, keepdims=True) / n[:, None], 0.0)
+        den_ = np.sqrt(np.einsum("km,km->k", a_, a_) * np.einsum("km,km->k", b_, b_))
+        zncc = np.where((n >= 30) & (den_ > 0), np.einsum("km,km->k", a_, b_) / den_, np.nan)
     accept = good & (sigma < params.max_sigma_px) & (zncc >= params.min_zncc) & (np.abs(d - d_int) < reach_px)
     # Where along the chunk the disparity was measured: the centroid of the
     # horizontal gradient energy (the chunk's middle for an edge, the screw
@@ -1373,7 +1433,10 @@ def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_ra
         ``params.min_contrast`` or more; nearest the edge first. At most
         ``params.max_partners_per_side`` on each side.
     """
-    return _refined_partners([(edge, _partner_seeds(edge, gx, gy, offset_range_px, params))], gx, gy, params)[0]
+    sides = _partner_sides(_partner_seeds(edge, gx, gy, offset_range_px, params))
+    while _refine_partner_sides(sides, gx, gy, params):
+        pass
+    return _side_partners(edge, sides)
 
 
 def _partner_grid(edge: EdgeLine, offset_range_px: tuple[float, float], params: RobustParams):
@@ -1390,12 +1453,13 @@ def _partner_grid(edge: EdgeLine, offset_range_px: tuple[float, float], params: 
 
 
 def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_px: tuple[float, float],
-                   params: RobustParams, sampled=None) -> list[tuple[float, Callable[[], EdgeLine]]]:
-    """The seeds of :func:`find_partner_edges`, unrefined: (side, a function that makes the seed), each side
-    nearest ``edge`` first (most are never refined: the seed's contrast is measured only when it is).
+                   params: RobustParams, sampled=None) -> list[tuple[float, float, Callable[[], EdgeLine]]]:
+    """The seeds of :func:`find_partner_edges`, unrefined: (side, offset along ``edge.n`` (px), a function that
+    makes the seed), each side nearest ``edge`` first (most are never refined: the seed's contrast is measured
+    only when it is).
 
     ``sampled``: ``(r, s, Gx, Gy)``, the grid of :func:`_partner_grid` and ``gx``, ``gy`` at its points,
-    when already sampled (the partner search samples every edge's grid at once)."""
+    when already sampled (the partner search samples the grids of several edges at once)."""
     if sampled is None:
         grid = _partner_grid(edge, offset_range_px, params)
         if grid is None:
@@ -1430,52 +1494,112 @@ def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_
     for side in (1.0, -1.0):
         ks = [int(k) for k in np.flatnonzero(local & (np.sign(r) == side))]
         ks.sort(key=lambda k: abs(r[k]))
-        out.extend((side, functools.partial(seed, k)) for k in ks)
+        out.extend((side, float(r[k]), functools.partial(seed, k)) for k in ks)
     return out
 
 
-def _refined_partners(searched: list[tuple[EdgeLine, list[tuple[float, Callable[[], EdgeLine]]]]], gx: np.ndarray,
-                      gy: np.ndarray, params: RobustParams) -> list[list[EdgeLine]]:
-    """The partners of :func:`find_partner_edges` of several edges, from their seeds.
+@dataclass
+class _PartnerSide:
+    """One side of an edge in the partner search: its seeds nearest the edge first (offset along the edge's
+    normal, px, and the function that makes the seed), how many were refined (``nxt``) in how many rounds,
+    and the partners taken."""
 
-    On each side of each edge the seeds are refined nearest first until
+    seeds: list[tuple[float, Callable[[], EdgeLine]]]
+    nxt: int = 0
+    rounds: int = 0
+    chosen: list[EdgeLine] = field(default_factory=list)
+
+
+def _partner_sides(seeds: list[tuple[float, float, Callable[[], EdgeLine]]]) -> list[_PartnerSide]:
+    """The two sides (``+edge.n``, ``-edge.n``) of :func:`_partner_seeds`' seeds."""
+    return [_PartnerSide([(r, mk) for sd, r, mk in seeds if sd == side]) for side in (1.0, -1.0)]
+
+
+def _side_partners(edge: EdgeLine, sides: list[_PartnerSide]) -> list[EdgeLine]:
+    """The partners taken on both sides of ``edge``, nearest it first."""
+    return sorted(sides[0].chosen + sides[1].chosen, key=lambda e: abs(edge.offset(e.p[None])[0]))
+
+
+def _lacks(side: _PartnerSide, params: RobustParams) -> bool:
+    """Whether the side may still take a partner (it lacks some and has seeds left)."""
+    return len(side.chosen) < params.max_partners_per_side and side.nxt < len(side.seeds)
+
+
+def _refine_partner_sides(sides: list[_PartnerSide], gx: np.ndarray, gy: np.ndarray, params: RobustParams) -> bool:
+    """One round of the partner refinement of ``sides``; False when none of them had anything to refine.
+
+    On each side the seeds are refined nearest the edge first until
     ``params.max_partners_per_side`` pass (what a loop over the seeds one by
-    one does), but in rounds: round ``k`` refines, in one batch
-    (:func:`refine_edges`), ``2**k`` times as many further seeds of every
-    side as it still lacks partners (a side whose seeds keep failing costs
+    one does), but in rounds: a side's round ``k`` refines, in one batch with
+    the other sides (:func:`refine_edges`), ``2**k`` times as many further
+    seeds as it still lacks partners (a side whose seeds keep failing costs
     a few rounds, not one per seed; the seeds refined beyond those a
     one-by-one loop would reach are not used).
     """
-    groups = [[[sd for sd_side, sd in seeds if sd_side == side] for side in (1.0, -1.0)] for _, seeds in searched]
-    chosen = [[[], []] for _ in searched]
-    nxt = [[0, 0] for _ in searched]
-    rnd = 0
-    while True:
-        asked = []
-        for i, sides in enumerate(groups):
-            for j, sds in enumerate(sides):
-                lack = params.max_partners_per_side - len(chosen[i][j])
-                k = min(len(sds), nxt[i][j] + (lack << rnd if lack > 0 else 0))
-                asked.extend((i, j, sd) for sd in sds[nxt[i][j]:k])
-                nxt[i][j] = k
-        if not asked:
-            break
-        rnd += 1
-        for (i, j, _), e in zip(asked, refine_edges([sd() for *_, sd in asked], gx, gy, params)):
-            if (len(chosen[i][j]) < params.max_partners_per_side and e is not None
-                    and e.length >= 0.5 * params.min_edge_px
-                    and e.residual_px <= params.max_edge_residual_px and e.contrast >= params.min_contrast):
-                chosen[i][j].append(e)
-    out = []
-    for (edge, _), (pos, neg) in zip(searched, chosen):
-        out.append(sorted(pos + neg, key=lambda e: abs(edge.offset(e.p[None])[0])))
-    return out
+    asked: list[tuple[_PartnerSide, Callable[[], EdgeLine]]] = []
+    for sd in sides:
+        if not _lacks(sd, params):
+            continue
+        lack = params.max_partners_per_side - len(sd.chosen)
+        k = min(len(sd.seeds), sd.nxt + (lack << sd.rounds))
+        asked.extend((sd, mk) for _, mk in sd.seeds[sd.nxt:k])
+        sd.nxt, sd.rounds = k, sd.rounds + 1
+    if not asked:
+        return False
+    for (sd, _), e in zip(asked, refine_edges([mk() for _, mk in asked], gx, gy, params)):
+        if (len(sd.chosen) < params.max_partners_per_side and e is not None and e.length >= 0.5 * params.min_edge_px
+                and e.residual_px <= params.max_edge_residual_px and e.contrast >= params.min_contrast):
+            sd.chosen.append(e)
+    return True
+
+
+#: The lazy partner search (:class:`PartnerPairs`) searches, in each wave, what can lie within this much of the
+#: nearest pair still unsearched, px: few rounds of refinement, each of a few seeds per side.
+PARTNER_WAVE_PX = 24.0
+
+
+def _reach_px(params: RobustParams, sc: float, c0: float, s0: float, s1: float, o_lo: float, o_hi: float) -> float:
+    """Lower bound (px) on the distance of the image centre from the centre segment of a pair of an edge, or of
+    a pair that repeats it (:class:`PartnerPairs`), in the edge's frame.
+
+    The centre is at ``sc`` along the edge and ``c0`` along its normal; the
+    pair's partner comes from seeds at offsets (px, along the normal) whose
+    halves lie between ``o_lo`` and ``o_hi``. Across: the partner's samples
+    are within ``search_px`` of its seed's line, and it is parallel to the
+    edge within ``pair_angle_deg`` (else it is no pair); its line is taken
+    within ``2 search_px`` of the seed's (a fitted line's ends may leave the
+    strip of its samples), so the centre line is within ``search_px`` of half
+    the seed's offset, plus 2 px (the bisector's construction, and to
+    spare). Along: the centre segment lies within the edge's extent, but for
+    the half-angle between the two directions over half the widest pair,
+    plus 1.5 px. A pair that repeats it has its centre segment within 1 px
+    of its centre line and its ends within a fifth of its length (at most
+    the edge's) of its ends: widened along by that fifth and across by 1 px
+    plus what the centre line's slope to the edge (half ``pair_angle_deg``
+    at most: it bisects the two edges) makes of it.
+    """
+    tilt = math.tan(math.radians(0.5 * params.pair_angle_deg))
+    a = 0.5 * params.width_px_range[1] * math.sin(math.radians(0.5 * params.pair_angle_deg)) + 1.5
+    m = params.search_px + 2.0
+    ext = 0.2 * (s1 - s0 + 2.0 * a) + 1.0
+    a, m = a + ext, m + 1.0 + ext * tilt
+    da = max(0.0, s0 - a - sc, sc - s1 - a)
+    dc = max(0.0, o_lo - m - c0, c0 - o_hi - m)
+    return math.hypot(da, dc)
 
 
 def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, centre: np.ndarray,
                        max_dist_px: float, known: list[Pair] | tuple = (),
                        params: RobustParams = RobustParams()) -> list[Pair]:
-    """Member-like pairs of an edge near ``centre`` and a partner searched for it.
+    """Every pair of :class:`PartnerPairs` (the whole search), nearest ``centre`` first.
+
+    Parameters and pairs as :class:`PartnerPairs`.
+    """
+    return list(PartnerPairs(edges, gx, gy, centre, max_dist_px, known, params))
+
+
+class PartnerPairs:
+    """Member-like pairs of an edge near ``centre`` and a partner searched for it, nearest ``centre`` first.
 
     The locator's fallback when no pair of the Hough edges is verified: each
     edge that comes within ``max_dist_px + width_px_range[1] / 2`` of
@@ -1483,9 +1607,21 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
     that put the pair's centre line within ``max_dist_px`` of ``centre``.
     Each edge and partner must form a pair by :func:`find_pairs`, with the
     edges parallel to them, so that its "nothing between" test sees every
-    long edge. A pair that repeats one of ``known`` or an earlier one (centre
-    line within 1 px at both ends, width within 1 px, the same overlap within
-    a fifth of its length) is dropped.
+    long edge. A pair that repeats one of ``known`` or an earlier one (of an
+    earlier edge, or nearer its edge; centre line within 1 px at both ends,
+    width within 1 px, the same overlap within a fifth of its length) is
+    dropped.
+
+    An iterator, and a lazy one: the locator tries the pairs nearest first
+    and stops at the first member (or after ``max_candidates``), so each pair
+    is searched for only when it is asked for. An edge's partner seeds are
+    sampled, and a side's seeds refined, only while a pair they can make may
+    still be nearer than the pair asked for, or be one that such a pair
+    repeats (a lower bound on the distance of the pairs a seed can make, from
+    its offset: :func:`_reach_px`); the nearest first, in waves of
+    ``PARTNER_WAVE_PX``. The pairs come out as the whole search's, in its
+    order (the same partners; refined in other batches, so equal to the last
+    bits of a sum).
 
     Parameters
     ----------
@@ -1501,86 +1637,204 @@ def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, ce
         Pairs already considered (of the Hough edges).
     params : RobustParams
 
-    Returns
-    -------
-    list of Pair
+    Yields
+    ------
+    Pair
         Nearest ``centre`` first, each within ``max_dist_px``.
     """
-    wmax = params.width_px_range[1]
-    cos_tol = np.cos(np.deg2rad(params.pair_angle_deg))
-    out: list[Pair] = []
 
-    def _repeats(p: Pair) -> bool:
+    def __init__(self, edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, centre: np.ndarray,
+                 max_dist_px: float, known: list[Pair] | tuple = (), params: RobustParams = RobustParams()) -> None:
+        self.edges, self.gx, self.gy, self.centre = edges, gx, gy, np.asarray(centre, float)
+        self.max_dist_px, self.params = float(max_dist_px), params
+        wmax = params.width_px_range[1]
+        self.cos_tol = np.cos(np.deg2rad(params.pair_angle_deg))
+        # The searched edges, their offset ranges, the centre in each one's
+        # frame, and the least distance any pair of theirs can have (killer's).
+        self.items: list[dict] = []
+        for e in edges:
+            t = float(np.clip(e.along(self.centre[None])[0], e.s0, e.s1))
+            if np.linalg.norm(e.p + t * e.d - self.centre) > max_dist_px + 0.5 * wmax:
+                continue
+            c0 = float(e.offset(self.centre[None])[0])
+            lo, hi = max(-wmax, 2.0 * (c0 - max_dist_px)), min(wmax, 2.0 * (c0 + max_dist_px))
+            if hi <= lo:
+                continue
+            sc = float(e.along(self.centre[None])[0])
+            self.items.append(dict(e=e, rng=(lo, hi), sc=sc, c0=c0, sides=None, pairs={},
+                                   reach=_reach_px(params, sc, c0, e.s0, e.s1, np.floor(lo) / 2.0, np.ceil(hi) / 2.0)))
+        if edges:
+            self.EP, self.ED = np.array([u.p for u in edges]), np.array([u.d for u in edges])
+            self.EE = np.array([u.endpoints() for u in edges])
+        # The known pairs' centre lines, for the repeat test of each new pair at once.
+        self.known = (np.array([q.centre_p for q in known]).reshape(-1, 2),
+                      np.array([q.centre_d for q in known]).reshape(-1, 2),
+                      np.array([q.overlap for q in known]).reshape(-1, 2), np.array([q.width_px for q in known]))
+        self.reach_of: dict[int, np.ndarray] = {}  # id(side) -> per seed, the least reach of it and those after
+        self.rep_cache: dict[tuple[int, int], bool] = {}
+        self.level = -np.inf  # the current wave: what can lie nearer than this is searched first
+        self.emitted = 0
+        self.found = 0  # batches of partners found so far (what _kept's answer depends on)
+        self.kept_at: tuple = (-1, None)  # (found, _kept's answer then)
+
+    def __iter__(self) -> PartnerPairs:
+        return self
+
+    def __next__(self) -> Pair:
+        want = self.emitted + 1
+        while True:
+            lim = self._threshold(want)
+            waiting = [w for w in self._waiting() if w <= lim]
+            if not waiting:
+                break
+            if min(waiting) > self.level:
+                self.level = min(waiting) + PARTNER_WAVE_PX
+            self._search(min(lim, self.level))
+        kept = sorted(self._kept()[1], key=lambda pd: pd[1])  # stable: ties in the search's order
+        if len(kept) < want:
+            raise StopIteration
+        self.emitted = want
+        return kept[want - 1][0]
+
+    def _waiting(self) -> list[float]:
+        """The least distances (px, killer's) of the pairs not searched for yet: of each edge not sampled and
+        of each side that may still take a partner."""
+        out = [it["reach"] for it in self.items if it["sides"] is None]
+        out += [self._side_reach(sd) for it in self.items if it["sides"] is not None for sd in it["sides"]
+                if _lacks(sd, self.params)]
+        return out
+
+    def _side_reach(self, sd: _PartnerSide) -> float:
+        """Least (killer) distance of the pairs the side's unrefined seeds can still make, px."""
+        return float(self.reach_of[id(sd)][sd.nxt])
+
+    def _search(self, now: float) -> None:
+        """Sample the grids of the edges whose pairs can lie within ``now`` px (in one pass: the same samples
+        as one edge at a time), and refine one round of every side whose seeds can."""
+        params = self.params
+        fresh = [it for it in self.items if it["sides"] is None and it["reach"] <= now]
+        grids = [(it, _partner_grid(it["e"], it["rng"], params)) for it in fresh]
+        pts = [g[2].reshape(-1, 2) for _, g in grids if g is not None]
+        if pts:
+            cuts = np.cumsum([len(q) for q in pts])[:-1]
+            allp = np.concatenate(pts)
+            GX, GY = np.split(sample_image(self.gx, allp), cuts), np.split(sample_image(self.gy, allp), cuts)
+        k = 0
+        for it, g in grids:
+            seeds = []
+            if g is not None:
+                r, s_, P = g
+                sampled = (r, s_, GX[k].reshape(P.shape[:2]), GY[k].reshape(P.shape[:2]))
+                seeds = _partner_seeds(it["e"], self.gx, self.gy, it["rng"], params, sampled)
+                k += 1
+            it["sides"] = _partner_sides(seeds)
+            e = it["e"]
+            for sd in it["sides"]:
+                rs = [_reach_px(params, it["sc"], it["c0"], e.s0, e.s1, 0.5 * r, 0.5 * r) for r, _ in sd.seeds]
+                self.reach_of[id(sd)] = np.append(np.minimum.accumulate(rs[::-1])[::-1], np.inf)
+        active = [(it, sd) for it in self.items if it["sides"] is not None for sd in it["sides"]
+                  if _lacks(sd, params) and self._side_reach(sd) <= now]
+        before = [len(sd.chosen) for _, sd in active]
+        _refine_partner_sides([sd for _, sd in active], self.gx, self.gy, params)
+        new = [(it, u) for (it, sd), n in zip(active, before) for u in sd.chosen[n:]]
+        if new:
+            self._add_pairs(new)
+
+    def _repeats_of(self, p: Pair, QP: np.ndarray, QD: np.ndarray, QO: np.ndarray, QW: np.ndarray) -> np.ndarray:
+        """Which of the pairs (centre points ``QP`` (Q, 2), directions ``QD`` (Q, 2), overlaps ``QO`` (Q, 2),
+        widths ``QW`` (Q,)) ``p`` repeats: its centre segment within 1 px of their centre line at both ends,
+        its width within 1 px, its overlap within a fifth of theirs; (Q,) bool."""
         seg = p.centre_segment()
-        for q in list(known) + out:
-            qn = np.array([-q.centre_d[1], q.centre_d[0]])
-            if (abs(p.width_px - q.width_px) < 1.0 and np.abs((seg - q.centre_p) @ qn).max() < 1.0
-                    and np.abs(np.sort((seg - q.centre_p) @ q.centre_d) - q.overlap).max() < 0.2 * np.ptp(q.overlap)):
-                return True
-        return False
+        QN = np.stack([-QD[:, 1], QD[:, 0]], axis=1)
+        rel = seg[None, :, :] - QP[:, None, :]  # (Q, 2 ends, 2)
+        across = np.abs(np.einsum("qej,qj->qe", rel, QN)).max(1)
+        along = np.sort(np.einsum("qej,qj->qe", rel, QD), axis=1)
+        return ((np.abs(p.width_px - QW) < 1.0) & (across < 1.0)
+                & (np.abs(along - QO).max(1) < 0.2 * (QO[:, 1] - QO[:, 0])))
 
-    # Every near edge's partner seeds first, then refined in a few batches
-    # (one refinement per seed was most of this search's time).
-    grids = []
-    for e in edges:
-        t = float(np.clip(e.along(centre[None])[0], e.s0, e.s1))
-        if np.linalg.norm(e.p + t * e.d - centre) > max_dist_px + 0.5 * wmax:
-            continue
-        c0 = float(e.offset(centre[None])[0])
-        lo, hi = max(-wmax, 2.0 * (c0 - max_dist_px)), min(wmax, 2.0 * (c0 + max_dist_px))
-        if hi <= lo:
-            continue
-        grids.append((e, (lo, hi), _partner_grid(e, (lo, hi), params)))
-    # Every edge's profile points sampled in one pass (the same samples).
-    pts = [g[2].reshape(-1, 2) for *_, g in grids if g is not None]
-    GX = np.split(sample_image(gx, np.concatenate(pts)), np.cumsum([len(q) for q in pts])[:-1]) if pts else []
-    GY = np.split(sample_image(gy, np.concatenate(pts)), np.cumsum([len(q) for q in pts])[:-1]) if pts else []
-    searched, k = [], 0
-    for e, rng, g in grids:
-        if g is None:
-            searched.append((e, []))
-            continue
-        r, s_, P = g
-        sampled = (r, s_, GX[k].reshape(P.shape[:2]), GY[k].reshape(P.shape[:2]))
-        searched.append((e, _partner_seeds(e, gx, gy, rng, params, sampled)))
-        k += 1
-    # Only an edge inside a pair's band can fail the "nothing between" test
-    # (its centre line and width depend on the two edges alone), so the pairs
-    # of each edge and its partners first without it (one call for all edges
-    # and partners: [e1, its partners, e2, its partners, ...], each edge first,
-    # so its pairs come out in the order of one call per edge), then with the
-    # edges inside their band.
-    group: list[EdgeLine] = []
-    with_partners: list[EdgeLine] = []
-    owner: dict[int, int] = {}  # id(partner) -> id(the edge it was searched for)
-    for (e, _), partners in zip(searched, _refined_partners(searched, gx, gy, params)):
-        if partners:
-            group += [e] + partners
-            with_partners.append(e)
-            owner.update((id(u), id(e)) for u in partners)
-    pairs0 = find_pairs(group, params, between_test=False)
-    # Each pair of an edge e and one of its partners, in the order of pairs0;
-    # the edges its "nothing between" test counts: the other Hough edges
-    # parallel to e whose point is inside its band (find_pairs' test of the
-    # pair among [e, partner, those edges], all pairs in one array pass).
-    cand = [p0 for e in with_partners for p0 in pairs0 if p0.a is e and owner.get(id(p0.b)) == id(e)]
-    if cand and edges:
-        EP, ED = np.array([u.p for u in edges]), np.array([u.d for u in edges])
-        EE = np.array([u.endpoints() for u in edges])
+    def _repeat(self, p: Pair, q: Pair) -> bool:
+        key = (id(p), id(q))
+        if key not in self.rep_cache:
+            self.rep_cache[key] = bool(self._repeats_of(p, q.centre_p[None], q.centre_d[None],
+                                                        np.array([q.overlap]), np.array([q.width_px]))[0])
+        return self.rep_cache[key]
+
+    def _add_pairs(self, new: list[tuple[dict, EdgeLine]]) -> None:
+        """The pairs of each (item, new partner) and whether each passes: the "nothing between" test against
+        every Hough edge, the distance, no repeat of a known pair."""
+        # One find_pairs call for all, without the "between" test ([e1, its
+        # new partners, e2, ...], each edge first: its rows are those of one
+        # call per pair).
+        group: list[EdgeLine] = []
+        owner: dict[int, dict] = {}
+        by_item: dict[int, list[EdgeLine]] = {}
+        for it, u in new:
+            by_item.setdefault(id(it), [it["e"]]).append(u)
+            owner[id(u)] = it
+            it["pairs"][id(u)] = None  # no pair that passes (a partner all the same: it takes its side's place)
+        for grp in by_item.values():
+            group += grp
+        self.found += 1
+        cand = [p0 for p0 in find_pairs(group, self.params, between_test=False)
+                if id(p0.b) in owner and owner[id(p0.b)]["e"] is p0.a]
+        if not cand:
+            return
+        # The edges a pair's "nothing between" test counts: the other Hough
+        # edges parallel to its edge whose point is inside its band
+        # (find_pairs' test of the pair among [e, partner, those edges]).
         CD, CP = np.array([p.centre_d for p in cand]), np.array([p.centre_p for p in cand])
         W = np.array([p.width_px for p in cand])
         LO, HI = np.array([p.overlap for p in cand]).T
-        own = np.array([[u is p.a for u in edges] for p in cand])
+        own = np.array([[u is p.a for u in self.edges] for p in cand])
         AD = np.array([p.a.d for p in cand])
         CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
-        between = (~own & (np.abs(AD @ ED.T) >= cos_tol)
-                   & (np.abs(np.einsum("pej,pj->pe", EP[None, :, :] - CP[:, None, :], CN)) < 0.5 * W[:, None] - 1.5))
-        inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, between)
+        between = (~own & (np.abs(AD @ self.ED.T) >= self.cos_tol)
+                   & (np.abs(np.einsum("pej,pj->pe", self.EP[None, :, :] - CP[:, None, :], CN))
+                      < 0.5 * W[:, None] - 1.5))
+        inside = _edges_inside(CD, CP, W, LO, HI, self.ED, self.EP, self.EE, self.cos_tol, between)
         for p, n_in in zip(cand, inside):
-            if n_in <= 1 and p.distance_to(centre) <= max_dist_px and not _repeats(p):
-                out.append(p)
-    out.sort(key=lambda p: p.distance_to(centre))
-    return out
+            dist = p.distance_to(self.centre)
+            ok = (n_in <= 1 and dist <= self.max_dist_px
+                  and not (len(self.known[3]) and self._repeats_of(p, *self.known).any()))
+            owner[id(p.b)]["pairs"][id(p.b)] = (p, dist) if ok else None
+
+    def _kept(self) -> tuple[list[tuple[Pair, float]], list[tuple[Pair, float]]]:
+        """The pairs found that pass, with their distances, in the search's order (edge by edge, each edge's
+        partners nearest it first), and those of them kept: not a repeat of an earlier kept one."""
+        if self.kept_at[0] == self.found:
+            return self.kept_at[1]
+        ordered = []
+        for it in self.items:
+            if it["sides"] is None:
+                continue
+            for u in _side_partners(it["e"], it["sides"]):
+                got = it["pairs"].get(id(u))
+                if got is not None:
+                    ordered.append(got)
+        kept: list[tuple[Pair, float]] = []
+        for p, d in ordered:
+            if not any(self._repeat(p, q) for q, _ in kept):
+                kept.append((p, d))
+        self.kept_at = (self.found, (ordered, kept))
+        return ordered, kept
+
+    def _threshold(self, want: int) -> float:
+        """Distance (px) beyond which no pair the search has not made can change the ``want`` nearest kept
+        ones: the ``want``-th nearest's, or that of a passing pair that one of them (or, in turn, of those)
+        repeats; inf while fewer are kept."""
+        ordered, kept = self._kept()
+        if len(kept) < want:
+            return np.inf
+        lim = sorted(d for _, d in kept)[want - 1]
+        rel = [i for i, (_, d) in enumerate(ordered) if d <= lim]
+        seen = set(rel)
+        while rel:
+            i = rel.pop()
+            for j in range(i):
+                if j not in seen and self._repeat(ordered[i][0], ordered[j][0]):
+                    seen.add(j)
+                    rel.append(j)
+        return max(ordered[i][1] for i in seen)
 
 
 def _mask_heads(Lf: np.ndarray, head_radius_px: float, params: RobustParams) -> np.ndarray:

@@ -68,9 +68,10 @@ def bench_undistort() -> None:
     err_ours = np.abs(cam.distort(cam.undistort(uv)) - uv).max()
     cv_ideal = cv2.undistortPoints(pts, cam.K, cam.D, None, None, cam.K).reshape(-1, 2)
     err_cv = np.abs(cam.distort(cv_ideal) - uv).max()
-    print(f"undistort all 307200 pixels: Newton {ours:.1f} ms, cv2.undistortPoints {base:.1f} ms "
+    # Ours: cv2.undistortPoints with 20 steps, each point checked, Newton for the ones that fail.
+    print(f"undistort all 307200 pixels: ours {ours:.1f} ms, cv2.undistortPoints (5 steps) {base:.1f} ms "
           f"(ratio {ours / base:.2f})")
-    print(f"  round-trip error: Newton {err_ours:.1e} px, cv2.undistortPoints (default 5 iterations) "
+    print(f"  round-trip error: ours {err_ours:.1e} px, cv2.undistortPoints (default 5 iterations) "
           f"{err_cv:.2f} px")
 
 

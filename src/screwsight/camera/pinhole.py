@@ -266,8 +266,9 @@ class PinholeCamera:
         OpenCV's ``undistortPoints`` (fixed-point steps, C++) first, with 20
         steps instead of its default 5 (which leave 0.1 px and more near the
         corners of a wide lens): inside the image they reach ~1e-14 in the
-        normalised plane, at ~1/30 of the time of numpy steps on the few
-        points of a detection. Every result is checked (distorted back to
+        normalised plane (``backproject`` of a detection's 8 pixels 193 -> 45
+        us, of the whole 640 x 480 image 189 -> 116 ms, against Newton alone).
+        Every result is checked (distorted back to
         within 1e-9, and before the fold); the points that fail go through
         Newton's method with the analytic Jacobian (:meth:`_undistort_newton`),
         which converges where the fixed-point steps do not. Points with no

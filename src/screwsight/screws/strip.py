@@ -124,8 +124,9 @@ class StripWarp:
     def sampled_uv(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Raw pixels (N, 2) the strip image sampled at (sub)pixel strip coordinates.
 
-        Bilinear in ``map_uv``, in double precision, exactly as
-        ``cv2.remap`` interpolates the image between the map's pixels.
+        Bilinear in ``map_uv``, in double precision: where :meth:`warp`
+        samples the image between the map's pixels (it rounds these
+        positions to 1/32 px, its fixed-point map).
         """
         return self._bilinear(rows, cols)[0]
 

@@ -872,10 +872,9 @@ class ScrewDetector:
         keep = okc[pr, pc]
         sr, sc, spred = pr[keep], pc[keep], np.zeros(int(keep.sum()), dtype=bool)
         if predicted_base is not None and len(predicted_base):
-            R = warp.R_base_member
-            d = np.asarray(predicted_base, dtype=float).reshape(-1, 3) - warp.origin
-            prow = np.rint(((d @ R[:, 1]) - warp.t0) / warp.res).astype(int)
-            pcol = np.rint(((d @ R[:, 0]) - warp.s0) / warp.res).astype(int)
+            # Strip (col, row) of each: along and across the member from the grid's origin.
+            st = (np.asarray(predicted_base, dtype=float).reshape(-1, 3) - warp.origin) @ warp.R_base_member[:, :2]
+            pcol, prow = np.rint((st - (warp.s0, warp.t0)) * (1.0 / warp.res)).astype(int).T
             inside = (prow >= 0) & (prow < rows) & (pcol >= 0) & (pcol < cols)
             inside[inside] = okc[prow[inside], pcol[inside]]
             prow, pcol = prow[inside], pcol[inside]

@@ -186,13 +186,15 @@ class StripWarp:
             return self.sampled_uv(rows, cols), self.plane_points(rows, cols)
         # The map's derivatives (its bilinear patch's) as the Jacobian of the projection.
         uv, J_c, J_r = self._bilinear(rows, cols, jacobian=True)
-        e = uv - self.raw_uv(rows, cols)
+        P = self.plane_points(rows, cols)
+        e = uv - _project_base(self.camera, self.T_base_camera, P)
         # The map's Jacobian is regular wherever it images the plane (its
         # determinant is the pixel area ratio, ~1): no division guard.
-        inv_det = 1.0 / (J_c[:, 0] * J_r[:, 1] - J_c[:, 1] * J_r[:, 0])
-        dc = (e[:, 0] * J_r[:, 1] - e[:, 1] * J_r[:, 0]) * inv_det
-        dr = (J_c[:, 0] * e[:, 1] - J_c[:, 1] * e[:, 0]) * inv_det
-        return uv, self.plane_points(rows + dr, cols + dc)
+        inv_det = self.res / (J_c[:, 0] * J_r[:, 1] - J_c[:, 1] * J_r[:, 0])
+        dc = (e[:, 0] * J_r[:, 1] - e[:, 1] * J_r[:, 0]) * inv_det  # metres along the member
+        dr = (J_c[:, 0] * e[:, 1] - J_c[:, 1] * e[:, 0]) * inv_det  # metres across
+        R = self.R_base_member
+        return uv, P + dc[:, None] * R[:, 0] + dr[:, None] * R[:, 1]
 
     def for_camera(self, T_base_camera: np.ndarray, camera: object, margin_px: int = 0) -> StripWarp | None:
         """The same strip grid, ``margin_px`` wider on every side, as seen by another camera.

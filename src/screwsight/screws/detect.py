@@ -18,7 +18,8 @@ grayscale image with ``TM_CCORR_NORMED``; candidates by Eq. 1,
    the predicted positions of screws already seen in earlier frames;
 3. at each seed, zero-mean NCC (``TM_CCOEFF_NORMED``) against a bank of
    templates (head sizes, cross rotations, dark or bright ground, glare) on
-   a 5x5 neighbourhood -- all seeds' patches in one gather, the 48
+   the 3x3 pixels around it (the seed placed to the pixel from the
+   response's subpixel peak) -- all seeds' patches in one gather, the 48
    templates through the 15 dimensions they span (:class:`_TemplateSet`) --,
    the best template and a quadratic subpixel peak; accepted above an
    absolute threshold (lower for predicted screws); then centred on the cross;
@@ -705,8 +706,16 @@ class ScrewDetector:
         self._rig_inverse: tuple[np.ndarray, np.ndarray] | None = None
         self._member_hit: tuple[MemberEstimate, tuple, MemberEstimate] | None = None
         self._right_index: tuple | None = None
-        # Patch indices in the windows around seeds (+-2 px) and candidates (cross, +-5 px).
-        self._srch = 2
+        # Patch indices in the windows around seeds (+-srch px) and candidates (cross, +-5 px).
+        # The bank's search around a seed: +-1 px. A seed is placed to the pixel
+        # from the half-resolution response's subpixel peak; from its integer
+        # peak (2i + 1) the bank's best fell 2 px away for 14 % of the heads and
+        # needed +-2 px (25 places for 9). On the 60 replayed fig7 passes (scenes
+        # 1-9 and default, three lightings, 10 and 30/m) the maps came out the
+        # same (recall, precision; error medians within 0.01 mm), the images'
+        # hits up 0.5 %, their false alarms down 3 %; the bank's stage 0.40 ->
+        # 0.23 ms.
+        self._srch = 1
         self._bank_index = _window_index(self.tsize + 2 * self._srch, self._bank.pix, self._srch)
         # The cross search's places (see _centre_on_cross): every 2 px of the +-5 px
         # square, then a 5 x 5 square of it (its corner added per candidate).
@@ -854,7 +863,7 @@ class ScrewDetector:
         clock("warp")
         rows, cols = S.shape
         n = self.tsize
-        srch = self._srch  # NCC neighbourhood around a seed: +-2 px
+        srch = self._srch  # NCC neighbourhood around a seed: +-1 px
         okc, ok2 = ps.ok, ps.ok2
         if not okc.any():
             return out
@@ -867,8 +876,16 @@ class ScrewDetector:
         peak = (dog >= cv2.dilate(dog, self._nms_kernel)) & ok2 & (dog >= self.seed_threshold)
         pr, pc = np.divmod(np.flatnonzero(peak), peak.shape[1])  # (1-D nonzero: ~7x faster than 2-D here)
         order = np.argsort(-dog[pr, pc])[: self.max_seeds]
-        pr = _clamp(2 * pr[order] + 1, 0, rows - 1)
-        pc = _clamp(2 * pc[order] + 1, 0, cols - 1)
+        pr, pc = pr[order], pc[order]
+        # Each seed at its full-resolution pixel: the half-resolution peak to the
+        # subpixel (a separable parabola; half-resolution pixel i is the mean of
+        # rows 2i and 2i + 1, centred at 2i + 0.5), then rounded. The bank then
+        # searches +-1 px around it (see _srch).
+        pr1, pc1 = _clamp(pr, 1, h2 - 2), _clamp(pc, 1, w2 - 2)
+        dy = _parabola_vertex(dog[pr1 - 1, pc], dog[pr1, pc], dog[pr1 + 1, pc])
+        dx = _parabola_vertex(dog[pr, pc1 - 1], dog[pr, pc1], dog[pr, pc1 + 1])
+        pr = _clamp(np.rint(2.0 * (pr + dy) + 0.5).astype(int), 0, rows - 1)
+        pc = _clamp(np.rint(2.0 * (pc + dx) + 0.5).astype(int), 0, cols - 1)
         keep = okc[pr, pc]
         sr, sc, spred = pr[keep], pc[keep], np.zeros(int(keep.sum()), dtype=bool)
         if predicted_base is not None and len(predicted_base):

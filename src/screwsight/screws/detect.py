@@ -391,10 +391,10 @@ def _ray_midpoints(c1: np.ndarray, p1: np.ndarray, c2: np.ndarray, p2: np.ndarra
     c = np.einsum("ij,ij->i", d2, d2)
     d = d1 @ w0
     e = d2 @ w0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = a * c - b * b
-        s = (b * e - c * d) / den
-        t = (a * e - b * d) / den
+    # The two cameras' rays are never parallel (the baseline is across them): no division guard.
+    inv = 1.0 / (a * c - b * b)
+    s = (b * e - c * d) * inv
+    t = (a * e - b * d) * inv
     return 0.5 * (c1 + s[:, None] * d1 + c2 + t[:, None] * d2)
 
 
@@ -966,8 +966,7 @@ class ScrewDetector:
             if rwarp is not None:
                 p_r, rsc, vis = self._match_right(right_gray, rwarp, ps, kr, kc, rs, epi)
                 seen_right = vis
-                for j in np.flatnonzero(vis):
-                    right_scores[j] = float(rsc[j])
+                right_scores = [float(x) if v else None for x, v in zip(rsc.tolist(), vis.tolist())]
                 good = vis & (rsc >= self.right_threshold)
                 if good.any():
                     p_b = _ray_midpoints(T[:3, 3], p_plane[good], T_base_right[:3, 3], p_r[good])

@@ -521,26 +521,27 @@ def _templates(res_m: float, head_diameter_m: float) -> _Templates:
     tsize = bank[0].image.shape[0]
     kinds = [t.kind for t in bank]
     r_px = head_diameter_m / 2 / res_m
-    # One mask for the whole bank (1.25 nominal head radii): one gather of
-    # the image patches and one matrix product score every template.
     yy, xx = np.mgrid[0:tsize, 0:tsize]
     rad = np.hypot(xx - (tsize - 1) / 2.0, yy - (tsize - 1) / 2.0).ravel()
-    idx = np.flatnonzero(rad <= 1.25 * r_px)
-    bank_set = _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in bank]),
+
+    def on_mask(keep: np.ndarray, templates: list) -> _TemplateSet:
+        """The templates' pixels where ``keep`` (tsize^2,) is True, as one set."""
+        idx = np.flatnonzero(keep)
+        return _TemplateSet.of(np.stack([t.image.ravel()[idx] for t in templates]),
                                np.column_stack([yy.ravel()[idx], xx.ravel()[idx]]))
+
+    # One mask for the whole bank (1.25 nominal head radii): one gather of
+    # the image patches and one matrix product score every template.
+    bank_set = on_mask(rad <= 1.25 * r_px, bank)
     # For the right image: the cross alone, inside the head (0.9 radii). The
     # cross lies on the head's face; the dark crescent a lamp casts beside a
     # head lies on the member face 9.5 mm behind it, and matched together
     # with the head it pulls the triangulated point up to the face.
-    idx_in = np.flatnonzero(rad <= 0.9 * r_px)
-    cross_set = _TemplateSet.of(np.stack([t.image.ravel()[idx_in] for t in bank if t.kind == "glare"]),
-                                np.column_stack([yy.ravel()[idx_in], xx.ravel()[idx_in]]))
+    glare = [t for t in bank if t.kind == "glare"]
+    cross_set = on_mask(rad <= 0.9 * r_px, glare)
     # The same on a checkerboard for the cross search's coarse stage (it only
     # picks where the fine stage looks).
-    chk = ((yy + xx) % 2 == 0).ravel()
-    idx_ck = np.flatnonzero((rad <= 0.9 * r_px) & chk)
-    cross_sparse = _TemplateSet.of(np.stack([t.image.ravel()[idx_ck] for t in bank if t.kind == "glare"]),
-                                   np.column_stack([yy.ravel()[idx_ck], xx.ravel()[idx_ck]]))
+    cross_sparse = on_mask((rad <= 0.9 * r_px) & ((yy + xx) % 2 == 0).ravel(), glare)
     # Two seed templates: a bright head on a dark ground, and a head lost in
     # glare where only the cross is left (a dark blob); each the cross
     # averaged over its rotations.

@@ -44,6 +44,7 @@ Every candidate's pixel coordinates are in the RAW (distorted) left image.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -285,6 +286,9 @@ def _parabola_vertex(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
 # separable parabola, (3, 2): along the rows in column 0, along the columns in column 1.
 _PARABOLA_ROWS = np.array([[-1, 0], [0, 0], [1, 0]])
 _PARABOLA_COLS = np.array([[0, -1], [0, 0], [0, 1]])
+# The same samples in a flattened 3 x 3 (the bank's search around a seed):
+# rows through (0, 1), (1, 1), (2, 1) in column 0, columns through (1, 0), (1, 1), (1, 2) in column 1.
+_BANK_PARABOLA = np.array([[1, 3], [4, 4], [7, 5]])
 
 
 def _peak_offsets(z: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -716,6 +720,7 @@ class ScrewDetector:
         # same (recall, precision; error medians within 0.01 mm), the images'
         # hits up 0.5 %, their false alarms down 3 %; the bank's stage 0.40 ->
         # 0.23 ms.
+        # (The bank's subpixel step, _BANK_PARABOLA, reads this 3 x 3.)
         self._srch = 1
         self._bank_index = _window_index(self.tsize + 2 * self._srch, self._bank.pix, self._srch)
         # The cross search's places (see _centre_on_cross): every 2 px of the +-5 px
@@ -774,6 +779,9 @@ class ScrewDetector:
         ok[: max(int(np.floor((-t_max - w.t0) / w.res)), half + srch)] = False
         ok[min(int(np.ceil((t_max - w.t0) / w.res)), rows - 1 - half - srch) + 1:] = False
         ok2 = cv2.resize(ok.astype(np.uint8), (cols // 2, rows // 2), interpolation=cv2.INTER_NEAREST).astype(bool)
+        # (Already so: a seed's subpixel step reads the 3 x 3 around its peak.)
+        ok2[[0, -1]] = False
+        ok2[:, [0, -1]] = False
         ps = self._strips[key] = _PassStrips(key, w, ok, ok2)
         return ps, w
 
@@ -882,11 +890,11 @@ class ScrewDetector:
         # subpixel (a separable parabola; half-resolution pixel i is the mean of
         # rows 2i and 2i + 1, centred at 2i + 0.5), then rounded. The bank then
         # searches +-1 px around it (see _srch).
-        pr1, pc1 = _clamp(pr, 1, h2 - 2), _clamp(pc, 1, w2 - 2)
-        dy = _parabola_vertex(dog[pr1 - 1, pc], dog[pr1, pc], dog[pr1 + 1, pc])
-        dx = _parabola_vertex(dog[pr, pc1 - 1], dog[pr, pc1], dog[pr, pc1 + 1])
-        pr = _clamp(np.rint(2.0 * (pr + dy) + 0.5).astype(int), 0, rows - 1)
-        pc = _clamp(np.rint(2.0 * (pc + dx) + 0.5).astype(int), 0, cols - 1)
+        # (A peak lies inside ok2, whose border is False: its 3 x 3 is inside dog.)
+        d = dog.ravel()[(pr * w2 + pc)[:, None, None] + np.array([[-w2, -1], [0, 0], [w2, 1]])]  # (K, 3, 2)
+        d = _parabola_vertex(d[:, 0], d[:, 1], d[:, 2])
+        pr = _clamp(np.rint(2.0 * (pr + d[:, 0]) + 0.5).astype(int), 0, rows - 1)
+        pc = _clamp(np.rint(2.0 * (pc + d[:, 1]) + 0.5).astype(int), 0, cols - 1)
         keep = okc[pr, pc]
         sr, sc, spred = pr[keep], pc[keep], np.zeros(int(keep.sum()), dtype=bool)
         if predicted_base is not None and len(predicted_base):
@@ -913,18 +921,18 @@ class ScrewDetector:
         # NCC of the bank on a (2 srch + 1)^2 neighbourhood of each seed: one
         # gather of every patch, one matrix product for every template.
         ncc = self._bank.zncc(_patches(S, sr, sc, n + 2 * srch, self._bank_index))
-        K, nb = len(sr), 2 * srch + 1
-        i = np.arange(K)
+        i = np.arange(len(sr))
         per_t = ncc.max(axis=1)  # (K, T): each template's best over the neighbourhood
         best_t = per_t.argmax(axis=1)
         score = per_t[i, best_t]
-        z = ncc[i, :, best_t].reshape(K, nb, nb)  # each seed's best template
-        a, b = np.divmod(z.reshape(K, -1).argmax(axis=1), nb)
         acc = score >= np.where(spred, self.predicted_threshold, self.threshold)
-        a3, b3 = _clamp(a, 1, nb - 2), _clamp(b, 1, nb - 2)
-        dy, dx = _peak_offsets(z, a3, b3)
-        cr = (sr + a3 - srch + dy)[acc]
-        cc = (sc + b3 - srch + dx)[acc]
+        # Subpixel: the separable parabola through the 3 x 3's centre row and
+        # column (each seed's best template). A best place on the square's edge
+        # moves the candidate at most 0.5 px; the cross search re-places it.
+        d = ncc[i[:, None, None], _BANK_PARABOLA, best_t[:, None, None]]  # (K, 3, 2)
+        d = _parabola_vertex(d[:, 0], d[:, 1], d[:, 2])
+        cr = (sr + d[:, 0])[acc]
+        cc = (sc + d[:, 1])[acc]
         # As Python numbers: the NMS is a short Python loop, ~5x slower on numpy scalars.
         cands = list(zip(cr.tolist(), cc.tolist(), score[acc].tolist(), best_t[acc].tolist(), spred[acc].tolist()))
         min_d = self.head_diameter_m / self.res_m * 0.75
@@ -957,10 +965,12 @@ class ScrewDetector:
             centre = 0.0 if plane_offset_m is None else float(plane_offset_m)
             gate = self.initial_height_gate_m if plane_offset_m is None else self.height_gate_m
             reach = abs(centre) + gate
-            rs = int(np.ceil(reach * 1.5 * rig.baseline_m / max(self._depth(warp), 0.05) / warp.res)) + 2
-            # Baseline direction in the plane, in strip (row, col) units.
-            base = warp.R_base_member.T @ (T_base_right[:3, 3] - T[:3, 3])
-            epi = np.array([base[1], base[0]]) / max(np.hypot(base[0], base[1]), 1e-9)
+            rs = math.ceil(reach * 1.5 * rig.baseline_m / max(self._depth(warp), 0.05) / warp.res) + 2
+            # Baseline direction in the plane, in strip (row, col) units (Python
+            # floats: a few scalars, where numpy's per-call cost is the whole cost).
+            b_col, b_row = (warp.R_base_member[:, :2].T @ (T_base_right[:3, 3] - T[:3, 3])).tolist()
+            b_len = max(math.hypot(b_col, b_row), 1e-9)
+            epi = (b_row / b_len, b_col / b_len)
             # Margin: the check's neighbourhood (half + rs + 3 around a candidate,
             # which lies at least half a template inside the strip).
             rwarp = self._right_strip(ps, warp, T_base_right, rig.right, rs + 3)
@@ -1097,7 +1107,7 @@ class ScrewDetector:
         return abs(float((c - warp.origin) @ warp.R_base_member[:, 2]))
 
     def _match_right(self, right_gray: np.ndarray, rwarp: StripWarp, ps: _PassStrips, kr: np.ndarray,
-                     kc: np.ndarray, rs: int, epi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     kc: np.ndarray, rs: int, epi: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each candidate in the right image, searched along the epipolar direction.
 
         The right strip (the left strip's grid seen by the right camera,
@@ -1122,9 +1132,7 @@ class ScrewDetector:
         # The places, relative to the candidate's pixel: +-rs steps along epi,
         # three lines across it, each rounded to a pixel (ns, 3); their windows'
         # patch indices are the same for every candidate.
-        off_r, off_c, index = self._right_places(rs, epi)
-        h = int(off_r.max() - off_r.min()) + 2 * half + 1
-        w = int(off_c.max() - off_c.min()) + 2 * half + 1
+        off_r, off_c, index, (r_min, c_min, h, w) = self._right_places(rs, epi)
         ri, ci = np.rint(kr).astype(int) + e, np.rint(kc).astype(int) + e
         # Checked only where the right image shows the whole neighbourhood of
         # the search, +-(half + rs + 3) px around the candidate.
@@ -1139,17 +1147,18 @@ class ScrewDetector:
         j = np.flatnonzero(vis)
         if not len(j):
             return p_r, scores, vis
-        top, left = ri[j] + int(off_r.min()) - half, ci[j] + int(off_c.min()) - half
+        top, left = ri[j] + (r_min - half), ci[j] + (c_min - half)
         win = rwarp.warp_windows(right_gray, top, left, h, w)
         res = self._cross.zncc_best(np.take(win, (np.arange(len(j)) * (h * w))[:, None, None, None] + index))  # (J, ns, 3)
         ns = res.shape[1]
-        flat = res.reshape(len(j), -1).argmax(axis=1)
+        res = res.reshape(len(j), -1)
+        flat = res.argmax(axis=1)
         a, b = np.divmod(flat, 3)
         q = np.arange(len(j))
-        scores[j] = res.reshape(len(j), -1)[q, flat]
-        a1 = _clamp(a, 1, ns - 2)
-        dt = np.where((a > 0) & (a < ns - 1), _parabola_vertex(res[q, a1 - 1, b], res[q, a1, b], res[q, a1 + 1, b]),
-                      0.0)
+        scores[j] = res[q, flat]
+        # The parabola along epi through the best place's line (rs >= 2: ns >= 5).
+        d = res[q[:, None], (_clamp(a, 1, ns - 2)[:, None] + (-1, 0, 1)) * 3 + b[:, None]]
+        dt = np.where((a > 0) & (a < ns - 1), _parabola_vertex(d[:, 0], d[:, 1], d[:, 2]), 0.0)
         # The best place's pixel, then subpixel along the epipolar direction (across
         # it, the nearest of the three lines). The place, not the candidate's subpixel
         # position plus the step: the template sat on the rounded pixel.
@@ -1158,26 +1167,37 @@ class ScrewDetector:
         p_r[j] = rwarp.locate(row, col)[1]
         return p_r, scores, vis
 
-    def _right_places(self, rs: int, epi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _right_places(self, rs: int, epi: tuple[float, float]
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int, int]]:
         """The right search's places and their patch indices, for a reach and epipolar direction (cached).
 
         Returns the places' row and column offsets from the candidate's
-        pixel, (2 rs + 1, 3) ints, and the flat indices (2 rs + 1, 3, N) of
+        pixel, (2 rs + 1, 3) ints, the flat indices (2 rs + 1, 3, N) of
         the cross's pixels in the window ``[min offset - half, max offset +
-        half]`` around it. The direction changes little along a pass (the
-        rig's baseline in the member frame), so the last one is kept.
+        half]`` around it, and that window's place: the least row and
+        column offsets and its height and width. The direction changes little along a pass (the
+        rig's baseline in the member frame, moved by the arm's servo error):
+        the last places are kept while no rounded offset can change, i.e.
+        while the direction has moved less than the unrounded offsets' least
+        distance to a rounding boundary (an offset ``step epi + line perp``,
+        ``|step| <= rs``, ``|line| <= 1``, moves by at most ``(rs + 1) |d epi|_max``).
         """
-        key = (rs, round(float(epi[0]), 6), round(float(epi[1]), 6))
+        e0, e1 = epi
         hit = self._right_index
-        if hit is not None and hit[0] == key:
-            return hit[1]
+        if hit is not None and hit[0] == rs and (rs + 1) * max(abs(e0 - hit[1]), abs(e1 - hit[2])) < hit[3]:
+            return hit[4]
         steps = np.arange(-rs, rs + 1, dtype=float)[:, None]
         lines = np.array([-1.0, 0.0, 1.0])[None, :]
-        off_r = np.rint(steps * epi[0] - lines * epi[1]).astype(int)  # across: perp = (-epi[1], epi[0])
-        off_c = np.rint(steps * epi[1] + lines * epi[0]).astype(int)
+        exact_r = steps * e0 - lines * e1  # across: perp = (-epi[1], epi[0])
+        exact_c = steps * e1 + lines * e0
+        off_r, off_c = np.rint(exact_r).astype(int), np.rint(exact_c).astype(int)
+        margin = 0.5 - max(float(np.abs(exact_r - off_r).max()), float(np.abs(exact_c - off_c).max()))
         half = self.tsize // 2
-        w = int(off_c.max() - off_c.min()) + 2 * half + 1
+        r_min, c_min = int(off_r.min()), int(off_c.min())
+        h = int(off_r.max()) - r_min + 2 * half + 1
+        w = int(off_c.max()) - c_min + 2 * half + 1
         pix = self._cross.pix
-        index = ((off_r - off_r.min())[..., None] + pix[:, 0]) * w + (off_c - off_c.min())[..., None] + pix[:, 1]
-        self._right_index = (key, (off_r, off_c, index))
-        return off_r, off_c, index
+        index = ((off_r - r_min)[..., None] + pix[:, 0]) * w + (off_c - c_min)[..., None] + pix[:, 1]
+        places = (off_r, off_c, index, (r_min, c_min, h, w))
+        self._right_index = (rs, e0, e1, margin, places)
+        return places

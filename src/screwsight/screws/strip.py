@@ -279,10 +279,8 @@ def _project_base(camera: object, T_base_camera: np.ndarray, p_base: np.ndarray)
     # transform_points(invert_transform(T), p), without building the 4x4 inverse.
     T = np.asarray(T_base_camera, dtype=float)
     R, t = T[:3, :3], T[:3, 3]
-    p_cam = p_base @ R + (-R.T @ t)
-    uv = camera.project(p_cam, distort=True)
-    uv[p_cam[:, 2] <= 0] = np.nan
-    return uv
+    # (PinholeCamera.project returns NaN for points at z <= 0.)
+    return camera.project(p_base @ R + (-R.T @ t), distort=True)
 
 
 def strip_warp(

@@ -13,7 +13,10 @@ The process is pinned to one CPU, OpenCV runs one thread and BLAS one
 pinned to a CPU of a bigger machine keeps a pool sized to the machine, whose
 threads then take turns on that CPU). The methods are timed in rounds, each method over
 every frame of the pass in each round, so that the machine's load changes hit
-all of them alike; the figures are medians over frames and rounds.
+all of them alike; the figures are medians over frames and rounds, and beside
+them "best": each frame's fastest round, the median over the frames (the load
+of a shared machine only adds time; on this project's 2-core VM it moves the
+medians by 10-20 % between runs, the best by a few %).
 
 Per frame, ours includes everything done per frame: the strip maps' reuse
 check and shift, the remap, seeds, bank NCC, NMS, subpixel peaks, cross
@@ -142,7 +145,7 @@ def main() -> None:
     from screwsight.screws.mapping import map_pass
 
     flown = _flown_pass(rig, m_true, N_FRAMES)
-    flown_frame_s: list[float] = []
+    flown_frame_s: list[list[float]] = []
     flown_pass_s: list[float] = []
     flown_maps: list[int] = []
 
@@ -154,7 +157,7 @@ def main() -> None:
         t0 = time.perf_counter()
         res = map_pass(flown, rig, m_true, detector=d)
         flown_pass_s.append(time.perf_counter() - t0)
-        flown_frame_s.extend(fd.seconds for fd in res.frames)
+        flown_frame_s.append([fd.seconds for fd in res.frames])
         flown_maps.append(d.maps_made)
 
     setup, stages = [], []
@@ -180,6 +183,9 @@ def main() -> None:
         ours(d, m_true)(frames[0])
         setup.append(time.perf_counter() - t0)
     med = {k: float(np.median(v) * 1e3) for k, v in times.items()}
+    # Each frame's fastest round, the median over the frames: the time without the
+    # machine's load (which only ever adds), beside the medians that include it.
+    best = {k: float(np.median(np.reshape(v, (ROUNDS, N_FRAMES)).min(axis=0)) * 1e3) for k, v in times.items()}
     p10 = {k: float(np.percentile(v, 10) * 1e3) for k, v in times.items()}
     p90 = {k: float(np.percentile(v, 90) * 1e3) for k, v in times.items()}
     t_setup = float(np.median(setup) * 1e3) - float(np.median(times["ours, left + right check"][::N_FRAMES]) * 1e3)
@@ -189,17 +195,19 @@ def main() -> None:
     print(f"640x480, one CPU (affinity) and one OpenCV thread, pass of {N_FRAMES} frames x {ROUNDS} rounds, "
           f"template {tpl.shape[0]}x{tpl.shape[1]} px, strip {strip} px at {det.res_m * 1e3:.1f} mm/px, "
           f"heads found per frame {min(found)}-{max(found)}")
-    print(f"  {'method':<34} {'median':>8} {'p10':>7} {'p90':>7}   vs full-frame cv2 CCORR_NORMED")
+    print(f"  {'method':<34} {'median':>8} {'p10':>7} {'p90':>7} {'best':>7}   vs full-frame cv2 CCORR_NORMED")
     for k in methods:
-        print(f"  {k:<34} {med[k]:7.2f}  {p10[k]:6.2f}  {p90[k]:6.2f} ms   {ref / med[k]:5.2f}x its speed")
+        print(f"  {k:<34} {med[k]:7.2f}  {p10[k]:6.2f}  {p90[k]:6.2f}  {best[k]:6.2f} ms   {ref / med[k]:5.2f}x its"
+              f" speed ({best['cv2.matchTemplate CCORR_NORMED'] / best[k]:.2f}x best to best)")
     print(f"  ours, per-pass set-up (left and right maps): {t_setup:.2f} ms once, {t_setup / N_FRAMES:.3f} ms per "
           f"frame over the {N_FRAMES}-frame pass; maps made in the {ROUNDS * N_FRAMES} timed frames: {remade} along "
           f"the line, {remade_drift} with the line 0.03 deg off (the camera drifts 0.3 mm across it; new maps "
           f"past {det.reuse_tol_px} px, included in that row)")
-    fl = np.array(flown_frame_s) * 1e3
+    fl = np.array(flown_frame_s) * 1e3  # (rounds, frames)
     print(f"  ours as `screwsight run` calls it, on the pass as the PA-10 flies it (servo error 1e-4 rad per joint):"
           f" per frame median {np.median(fl):.2f} (p10 {np.percentile(fl, 10):.2f}, p90 {np.percentile(fl, 90):.2f},"
-          f" mean {fl.mean():.2f}) ms, {ref / np.median(fl):.2f}x the speed of full-frame cv2; maps made"
+          f" mean {fl.mean():.2f}; best of the rounds {np.median(fl.min(axis=0)):.2f}) ms,"
+          f" {ref / np.median(fl):.2f}x the speed of full-frame cv2; maps made"
           f" {np.median(flown_maps):.0f} per {N_FRAMES}-frame pass (left and right); the whole pass with its"
           f" look-back and right-image sweeps {np.median(flown_pass_s) * 1e3 / N_FRAMES:.2f} ms per frame")
     keys = list(stages[0].keys())

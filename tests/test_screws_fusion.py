@@ -465,3 +465,33 @@ def test_running_plane_follows_each_new_view(rig):
         else:
             # each track's median over its views so far: the levels' median
             assert got == pytest.approx(float(np.median(levels[: k + 1])), abs=1e-6)
+
+
+class _CountingFrame(_Frame):
+    """A frame that counts its image reads (a recording decodes a PNG per read)."""
+
+    def __init__(self, f):
+        super().__init__(f.index, f.T_base_camera, f._L, f._R)
+        self.reads = 0
+
+    def load_left(self):
+        self.reads += 1
+        return super().load_left()
+
+    def load_right(self):
+        self.reads += 1
+        return super().load_right()
+
+
+def test_the_sweeps_reuse_the_images_the_pass_read(rig, frames, monkeypatch):
+    import screwsight.screws.mapping as mapping
+
+    kept = [_CountingFrame(f) for f in frames]
+    res = map_pass(kept, rig, MEMBER)
+    assert [f.reads for f in kept] == [2] * len(kept)  # each image read once: left and right
+    # Past the memory budget the sweeps read the frames again, to the same map.
+    monkeypatch.setattr(mapping, "_KEEP_IMAGES_BYTES", 0)
+    again = [_CountingFrame(f) for f in frames]
+    res0 = map_pass(again, rig, MEMBER)
+    assert sum(f.reads for f in again) > 2 * len(again)
+    assert np.array_equal([s.position for s in res.screws], [s.position for s in res0.screws])

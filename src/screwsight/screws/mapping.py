@@ -128,6 +128,8 @@ def map_pass(
     trk = tracker or ScrewTracker(m)
     res = PassResult(method, m, tracker=trk)
     used = []  # (frame, pose, its FrameDetections, right image readable) for the look-back
+    sweeps = method == "ours" and use_prediction and look_back
+    kept_bytes = 0  # grey images kept for the sweeps (_KeptFrame), up to _KEEP_IMAGES_BYTES
     for k, f in enumerate(frames):
         idx = int(getattr(f, "index", k))
         T = getattr(f, "T_base_camera", None)
@@ -160,10 +162,14 @@ def map_pass(
         # the paper's detector does not read the right image, but the recording has it.
         if method == "paper" or right is not None:
             res.stereo_frames.add(idx)
+        size = left.nbytes + (0 if right is None else right.nbytes)
+        if sweeps and kept_bytes + size <= _KEEP_IMAGES_BYTES:
+            kept_bytes += size
+            f = _KeptFrame(f, left, right)
         used.append((f, T, fd, right is not None))
         if progress is not None:
             progress(k + 1)
-    if method == "ours" and use_prediction and look_back:
+    if sweeps:
         t0 = time.perf_counter()
         _look_back(used, rig, m, det, trk)
         res.look_back_seconds = time.perf_counter() - t0
@@ -255,10 +261,36 @@ def pass_coverage(poses: dict[int, np.ndarray], stereo_frames: set[int], rig: ob
     return [(float(s[a]), float(s[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 
 
+#: Grey images a pass keeps for its sweeps (look-back, right views, right seeds)
+#: instead of reading them again: 256 MiB, the images of ~430 frames at
+#: 640 x 480 (a 2 m pass at 50 images per metre takes 100). Decoding a PNG
+#: is ~6 ms, three times a frame's detection; past the budget the frames
+#: are read again.
+_KEEP_IMAGES_BYTES = 256 << 20
+
+
+class _KeptFrame:
+    """A pass frame with the grey images the forward pass read (the sweeps' :func:`_reread` takes them)."""
+
+    __slots__ = ("frame", "_left", "_right")
+
+    def __init__(self, frame: object, left: np.ndarray, right: np.ndarray | None) -> None:
+        self.frame, self._left, self._right = frame, left, right
+
+    def load_left(self) -> np.ndarray:
+        return self._left
+
+    def load_right(self) -> np.ndarray:
+        # (The sweeps read a right image only where the forward pass could: has_right.)
+        return self.frame.load_right() if self._right is None else self._right
+
+
 def _reread(frame: object, left: bool, right: bool) -> tuple | None:
     """A pass frame's grey images again for a later sweep, ``(left or None, right or None)``.
 
-    None when a file read once already has vanished or broken since: that frame loses only this look.
+    Kept ones (:class:`_KeptFrame`) as they are; else read again, and None
+    when a file read once already has vanished or broken since: that frame
+    loses only this look.
     """
     try:
         return (to_gray(frame.load_left()) if left else None, to_gray(frame.load_right()) if right else None)

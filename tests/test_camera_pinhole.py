@@ -96,13 +96,15 @@ def test_pixels_beyond_the_fold_have_no_ray() -> None:
     assert np.all(np.isfinite(rays[0])) and np.all(np.isnan(rays[1]))
     # and a ray past the fold (r = 1.2: r_d = 0.163, inside the image) is not
     # projected back into the image
-    uv = strong.project(np.array([[0.7, 0.0, 1.0], [1.2, 0.0, 1.0]]))
-    assert np.all(np.isfinite(uv[0])) and np.all(np.isnan(uv[1]))
+    # (both ways project distorts: OpenCV for a few points, numpy for many)
+    for n in (1, 200):
+        uv = strong.project(np.repeat(np.array([[0.7, 0.0, 1.0], [1.2, 0.0, 1.0]]), n, axis=0))
+        assert np.all(np.isfinite(uv[:n])) and np.all(np.isnan(uv[n:]))
 
 
 def test_projection_is_the_model_with_skew_and_tangential_terms() -> None:
-    # project() distorts through OpenCV; it must be this module's plumb_bob and K,
-    # skew included (which cv2.projectPoints would ignore).
+    # project() distorts through OpenCV (a few points) or numpy (many); it must be
+    # this module's plumb_bob and K, skew included (which cv2.projectPoints would ignore).
     cam = PinholeCamera(640, 480, np.array([[480.0, 2.5, 321.0], [0, 478.0, 242.0], [0, 0, 1]]),
                         np.array([-0.3, 0.11, 0.002, -0.001, -0.01]))
     p = _points_in_view(cam, 500, np.random.default_rng(5))
@@ -110,6 +112,7 @@ def test_projection_is_the_model_with_skew_and_tangential_terms() -> None:
     d = cam.distort_normalized(xy)
     expect = np.column_stack([480.0 * d[:, 0] + 2.5 * d[:, 1] + 321.0, 478.0 * d[:, 1] + 242.0])
     np.testing.assert_allclose(cam.project(p), expect, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.vstack([cam.project(q) for q in np.array_split(p, 25)]), expect, rtol=0, atol=1e-9)
 
 
 def test_undistortion_near_the_fold_falls_back_to_newton() -> None:

@@ -36,6 +36,12 @@ _FOLD_S_MAX = 1e4  # squared ideal radius beyond which a fold is not looked for 
 _EYE3 = np.eye(3)
 # cv2.undistortPoints' fixed-point steps (see PinholeCamera.undistort_normalized).
 _UNDISTORT_CRITERIA = (1, 20, 0.0)  # cv2.TERM_CRITERIA_COUNT: 20 steps
+# Up to this many points `project` distorts through cv2.projectPoints, beyond
+# it with numpy: OpenCV's Python binding always computes the Jacobians too
+# (2N x 15), so its time grows ~6x faster with N (measured, one core: 8
+# points 4.9 against 23 us, 100 points 19 against 18, 1000 points 235 against
+# 39, 5000 points 1400 against 77; the same values to 1e-16).
+_CV2_PROJECT_MAX_POINTS = 100
 
 
 def _fold_r2(D: np.ndarray) -> float:
@@ -352,11 +358,11 @@ class PinholeCamera:
             (where the polynomial turns back; none for the usual lenses).
         """
         p = np.asarray(p_cam, dtype=float).reshape(-1, 3)
-        if distort and self.has_distortion and len(p):
+        if distort and self.has_distortion and 0 < len(p) <= _CV2_PROJECT_MAX_POINTS:
             import cv2
 
             # OpenCV's plumb_bob is this model's (distort_normalized, to 1e-13 px),
-            # ~6x faster on the few points of a frame; with an identity camera
+            # ~5x faster on the few points of a frame; with an identity camera
             # matrix it returns the distorted normalised coordinates, and _to_px
             # applies K with its skew (which OpenCV ignores).
             xy = cv2.projectPoints(np.ascontiguousarray(p), _ZERO3, _ZERO3, _EYE3, self.D)[0].reshape(-1, 2)

@@ -16,6 +16,11 @@ runs of lighting A/B/C, the pairs of :func:`screwsight.evaluate.table1.capture_r
 the median of three locates per method and pair after a warm-up, the methods
 alternating, and reports the distribution: median, p90, max, how many runs
 exceed 50 ms, and the slowest runs by name (CPU time, one OpenCV thread).
+
+Figures (18 Dec 2026, two runs, ``docs/lgs.md`` "Speed"): ours 28.5-29.4 ms CPU median over the six
+pairs, the slowest 45.7-46.3 ms (pair 3, where nothing is found; 54-57 ms before this round), the paper's
+method 95.9-99.5 ms; over Table 1's seed-0 runs median 28-31, p90 49, max 136-142 ms (B 4), 5 of 55 over
+50 ms.
 """
 
 from __future__ import annotations

@@ -183,6 +183,62 @@ def test_lazy_partner_pairs_are_the_nearest_of_the_whole_search():
             assert refined(lazy) < refined(whole)
 
 
+def test_partner_pairs_within_a_limit_are_those_of_the_whole_search():
+    """``PartnerPairs.next_within``: the next pair of the whole search where it
+    lies within the limit, else None with nothing taken (a later call goes
+    on from there); asked for nothing nearer than its nearest pair, the
+    search refines fewer seeds than for that pair."""
+    img = _strips_image()
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    known = find_pairs(edges, p)
+    c = np.array([319.5, 239.5])
+    every = find_partner_pairs(edges, grads[1], grads[2], c, 96.0, known, p)
+    dist = [q.distance_to(c) for q in every]
+    assert len(every) >= 2 and dist[0] < dist[1]
+
+    def refined(pp):
+        return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
+
+    lazy = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
+    assert lazy.next_within(0.5 * dist[0]) is None
+    short = refined(lazy)
+    first = lazy.next_within(dist[0])
+    assert refined(lazy) > short
+    assert lazy.next_within(0.5 * (dist[0] + dist[1])) is None
+    second = lazy.next_within(np.inf)
+    for a, b in zip((first, second), every):
+        assert np.abs(a.centre_segment() - b.centre_segment()).max() < 1e-9 and abs(a.width_px - b.width_px) < 1e-9
+
+
+def test_partner_search_looks_only_where_the_operator_aims():
+    """``max_line_px`` (the locator's ``aim_centre_frac``, 48 px): the partners
+    are searched only at the offsets that put the pair's centre line within
+    it of the centre (here 36 px: of the strips' partner pairs, 25 and 47 px
+    off, the nearer), fewer seeds than up to ``max_dist_px``."""
+    img = _strips_image()
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    known = find_pairs(edges, p)
+    c = np.array([319.5, 239.5])
+    wide = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
+    near = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p, 36.0)
+    all_wide, all_near = list(wide), list(near)
+    assert max(q.line_distance_to(c) for q in all_wide) > 40.0
+    assert all_near and max(q.line_distance_to(c) for q in all_near) <= 36.0 + p.search_px
+    same = [q for q in all_wide if q.line_distance_to(c) <= 36.0]
+    assert len(same) == len(all_near)
+    for a, b in zip(all_near, same):
+        assert np.abs(a.centre_segment() - b.centre_segment()).max() < 1e-9 and abs(a.width_px - b.width_px) < 1e-9
+
+    def refined(pp):
+        return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
+
+    assert refined(near) < refined(wide)
+
+
 def test_early_stopped_band_search_decides_as_the_full_one():
     """``match_band(below=...)``: a band whose sections mostly peak under
     ``below`` stops after a majority of them, and its ``finish`` gives the
@@ -403,9 +459,10 @@ def test_zncc_with_samples_missing_on_either_side_is_the_direct_one():
 
 def test_band_match_gives_up_below_a_disparity_no_chunk_can_reach():
     """``match_band``'s ``give_up`` is told a disparity that no chunk it
-    accepts reaches: on a textured plane every accepted chunk is below it
-    (and near the plane's 20.3 px); answering True ends the match there,
-    with no disparities."""
+    accepts reaches, after the coarse stage and again, tighter, after the
+    chunks' integer search: on a textured plane every accepted chunk is
+    below both (and near the plane's 20.3 px); answering True ends the match
+    there, with no disparities."""
     import cv2
 
     from screwsight.lgs.robust import match_band
@@ -420,13 +477,19 @@ def test_band_match_gives_up_below_a_disparity_no_chunk_can_reach():
     bm = match_band(left, right, rgx, rgy, cp, cd, (-110.0, 110.0), 6.0, p, (12.0, 31.0),
                     give_up=lambda ends, d: told.append((ends, d)) or False)
     ok = np.isfinite(bm.disparity)
-    assert len(told) == 1 and ok.sum() >= 3
+    assert len(told) == 2 and ok.sum() >= 3
     ends, dmax = told[0]
     assert ends.shape == (len(bm.disparity), 2, 2) and dmax.shape == (len(bm.disparity),)
     assert np.all(bm.disparity[ok] < dmax[ok])
     assert np.all(np.abs(bm.disparity[ok] - d0) < 0.1)
     # The bound is the chunks' search reach (4 px) plus the 1.5 px a chunk may move, not a loose one.
     assert np.all(dmax <= d0 + 1.0 + p.chunk_search_px + 1.5)
+    # Then each chunk's integer disparity plus the 1.5 px: every accepted chunk is among them, below.
+    ends2, dmax2 = told[1]
+    assert len(dmax2) >= ok.sum() and np.all(dmax2 <= d0 + 1.0 + 1.5)
+    hit = [k for k in range(len(ends)) if any(np.array_equal(ends[k], e) for e in ends2)]
+    assert set(np.flatnonzero(ok)) <= set(hit)
+    assert np.all(bm.disparity[ok] < dmax2[[hit.index(k) for k in np.flatnonzero(ok)]])
     # Each chunk's point lies on its stretch of the centre line, between its ends.
     for (e0, e1), q in zip(ends, bm.uv):
         t = (q - e0) @ (e1 - e0) / ((e1 - e0) @ (e1 - e0))

@@ -1,6 +1,7 @@
 """Never a made-up line: Table 1's "found" includes the height, and the locator
 refuses a member-like band high above a surface it measured near the centre."""
 
+import numpy as np
 import pytest
 
 from screwsight.evaluate.table1 import (WRONG_HEIGHT_M, capture_run, classify, format_markdown, summarise)
@@ -42,17 +43,27 @@ def test_a_band_on_the_slab_above_a_measured_joist_face_is_refused():
     slab 0.6 m above the joists (a "double joist" of 45 mm by its depth, with
     something farther on one side); the target joist's face was measured at
     its true height but paired at a wrong width (17 mm). The locator says
-    not_found instead of the slab line. Run 8 of the same case has a false
-    in-range match 0.1 m BELOW the joists (it matches better farther away):
-    that is no surface, and the joist is still found."""
+    not_found instead of the slab line: the band, the partner search's pair
+    whose centre line passes 54 px from the image centre, is outside where
+    the operator aims (``aim_centre_frac``, 48 px) and never a candidate;
+    searched for as far out as the Hough edges' pairs are (96 px), it is one
+    and the lowest-surface rule refuses it. Run 8 of the same case has a
+    false in-range match 0.1 m BELOW the joists (it matches better farther
+    away): that is no surface, and the joist is still found."""
+    from screwsight.lgs.robust import RobustParams
+
     for k, expect in ((11, "not_found"), (8, "ok")):
         left, right, rig, T, member, spacing, *_ = capture_run("B", k, seed=1)
         res = locate_member(left, right, rig, T, method="robust", horizontal=True)
         assert res.status == expect, (k, res.reason)
         if expect == "not_found":
-            assert "above a surface measured near the image centre" in res.reason
+            assert "no member-like candidate passed the stereo checks" in res.reason, res.reason
+            wide = locate_member(left, right, rig, T, method="robust", horizontal=True,
+                                 params=RobustParams(aim_centre_frac=RobustParams().max_centre_frac))
+            assert wide.status == "not_found", wide.reason
+            assert "above a surface measured near the image centre" in wide.reason
             # The slab is 0.3-0.8 m above the joists in these scenes.
-            gap = float(res.reason.split("candidates are ")[1].split(" m")[0])
+            gap = float(wide.reason.split("candidates are ")[1].split(" m")[0])
             assert 0.3 <= gap <= 0.8
         else:
             e = member_errors(res.member, member, T, horizontal=True)
@@ -79,3 +90,35 @@ def test_pairs_too_wide_to_measure_do_not_take_the_tries():
     assert res.ok, res.reason
     e = member_errors(res.member, member, T, horizontal=True)
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+
+
+@pytest.mark.slow
+def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
+    """Seed 0, case B, run 15: the four clean pairs of the Hough edges have
+    their centre lines 69-93 px from the image centre (within the 96 px of
+    ``max_centre_frac``, beyond the 48 px of ``aim_centre_frac``); the member
+    is a pair with a bent edge 1.3 px from it. Tried where the operator aims
+    first, the member is verified before any of the far pairs is measured:
+    the same line, a third of the band searches."""
+    import screwsight.lgs.locate as loc
+    from screwsight.lgs.robust import RobustParams
+
+    left, right, rig, T, member, spacing, *_ = capture_run("B", 15, seed=0)
+    calls = []
+    match_band = loc.match_band
+
+    def counting(*a, **kw):
+        calls.append(a[4])
+        return match_band(*a, **kw)
+
+    monkeypatch.setattr(loc, "match_band", counting)
+    res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+    n_near = len(calls)
+    calls.clear()
+    old = locate_member(left, right, rig, T, method="robust", horizontal=True,
+                        params=RobustParams(aim_centre_frac=RobustParams().max_centre_frac))
+    assert res.ok and old.ok, (res.reason, old.reason)
+    assert np.array_equal(res.member.point, old.member.point) and res.member.width_m == old.member.width_m
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003, e
+    assert 3 * n_near <= len(calls), (n_near, len(calls))

@@ -343,9 +343,16 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         return right_grads
     # The face's depth is matched on less smoothed images: a 1 px blur
     # spreads the rolled strips and the bends (whose shading differs between
-    # the two views) and the screw heads' halo over the narrow face.
-    fl2 = cv2.GaussianBlur(gl32, (0, 0), params.face_blur_sigma_px)
-    fr2, gxr2, gyr2 = _gradients(gr32, params.face_blur_sigma_px)
+    # the two views) and the screw heads' halo over the narrow face. Made at
+    # the first face match (a view where no band reaches one saves two blurs
+    # and two Sobels, about 1.5 ms).
+    face_images: list = []  # left, right, right d/du, right d/dv at face_blur_sigma_px
+
+    def _face_images():
+        if not face_images:
+            face_images.append(cv2.GaussianBlur(gl32, (0, 0), params.face_blur_sigma_px))
+            face_images.extend(_gradients(gr32, params.face_blur_sigma_px))
+        return face_images
     # Only edges that can belong to a member crossing near the centre: the
     # gate below plus half the widest face, plus what refinement can move a
     # seed line there (search_px across, half a Hough angle step turned over
@@ -363,13 +370,15 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     pairs.sort(key=lambda p: p.distance_to(centre))
     # The operator aims the camera at the member: it crosses near the centre.
     max_d = params.max_centre_frac * min(W, H)
+    aim_px = params.aim_centre_frac * min(W, H)  # where the operator aims: tried first, the partner search's range
     near = [p for p in pairs if p.distance_to(centre) <= max_d]
-    # Tier 2, only when the Hough edges' pairs give no member: pairs of an
-    # edge near the centre and a partner searched for it along its normal
-    # (a dim edge, or one broken by a crossing duct, that the Hough seeds
-    # missed). Lazy: each pair is searched for when the tries below ask for
-    # it (they stop at the first member, or after max_candidates).
-    partners = None if near else PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params)
+    # Tier 2, only when the Hough edges' pairs where the operator aims give
+    # no member: pairs of an edge near the centre and a partner searched for
+    # it along its normal (a dim edge, or one broken by a crossing duct, that
+    # the Hough seeds missed), their centre lines within aim_px. Lazy: each
+    # pair is searched for when the tries below ask for it (they stop at the
+    # first member, or after max_candidates).
+    partners = None if near else PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params, aim_px)
     asked = [] if near else list(itertools.islice(partners, 1))  # the partner pairs taken from it so far
     if not pairs and not asked:
         return _not_found(f"{len(edges)} long edges but no member-like pair of parallel edges", "robust",
@@ -430,6 +439,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         face = 0.5 * rp.width_px - params.edge_margin_px > 1.0
 
         def face_match(stop):
+            fl2, fr2, gxr2, gyr2 = _face_images()
             return match_band(fl2, fr2, gxr2, gyr2, rp.centre_p, rp.centre_d, rp.overlap,
                               0.5 * rp.width_px - params.edge_margin_px, prm,
                               (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), 0.0,
@@ -495,29 +505,38 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     tried = [0, 0, 0]
 
     def _queue() -> Iterator[tuple[int, Pair]]:
-        """(tier, pair) to try, in order."""
+        """(tier, pair) to try, in order: the Hough edges' pairs whose centre line passes within ``aim_px`` of
+        the centre (clean ones first), the partner pairs while nothing is verified, then the Hough edges'
+        pairs farther out (the members of Table 1 lie within 21 px; a far pair is tried only while it can
+        still be the nearest member or as near as it: ``ambiguity_px``). Each tier's pairs nearest the
+        centre first (the distance of the centre segment)."""
         nonlocal partners
-        yield from ((0, p) for p in clean)
-        yield from ((1, p) for p in rest)
-        if verified:
-            return
-        # A partner pair is searched for only while it can still be tried.
-        if partners is None:
-            partners = PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params)
-        more = itertools.chain(asked, partners)
-        while tried[2] < params.max_candidates and (p := next(more, None)) is not None:
-            yield 2, p
+        yield from ((0, p) for p in clean if p.line_distance_to(centre) <= aim_px)
+        yield from ((1, p) for p in rest if p.line_distance_to(centre) <= aim_px)
+        if not verified:
+            # A partner pair is searched for only while it can still be tried.
+            if partners is None:
+                partners = PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params, aim_px)
+            more = list(asked)
+            while tried[2] < params.max_candidates:
+                # Only a pair that can still be tried (within ambiguity_px of
+                # the nearest member verified) is searched for: once a member
+                # is found, the search need not make sure of the next pair.
+                p = more.pop(0) if more else partners.next_within(best_dist + params.ambiguity_px)
+                if p is None:
+                    break
+                yield 2, p
+        yield from ((0, p) for p in clean if p.line_distance_to(centre) > aim_px)
+        yield from ((1, p) for p in rest if p.line_distance_to(centre) > aim_px)
 
     for tier, rp in _queue():
         if tried[tier] >= params.max_candidates:
             continue
         dist_c = rp.distance_to(centre)
         if dist_c > best_dist + params.ambiguity_px:
-            if tier == 0:
-                continue  # further clean pairs cannot win; the other tier may be nearer
-            break
+            continue  # it cannot win (a pair of another tier or range may still be near enough)
         if tier == 1 and verified:
-            break  # a clean pair was verified: no need for the rest
+            continue  # a clean pair was verified: no need for the rest
         tried[tier] += 1
         # Second, full-density refinement of the two edges over the pair's overlap.
         a, b = refine_edges([rp.a, rp.b], gxl, gyl, params, [_overlap_on(rp.a, rp), _overlap_on(rp.b, rp)])

@@ -258,6 +258,22 @@ class RobustParams:
         (:func:`find_partner_edges`): the 2 nearest on each side (the
         nearest is the face's other edge; the second allows a double
         joist's seam or a screw row that interrupts the first).
+    aim_centre_frac : float
+        Where the operator aims, 0.1 of the image height (48 px) of the
+        image centre: the teach poses put the member within 40 mm, 20 px at
+        1 m, and every member found in Table 1's runs of seeds 0-3 had its
+        centre line 0.1-21.4 px from the centre (its visible segment up to 84
+        px: edges broken by a duct), while 98 of the pairs tried there had
+        their centre lines beyond 48 px (their segments within the 96 px of
+        ``max_centre_frac``), none of them a member. The pairs of the Hough
+        edges whose centre line passes within it are tried first; the
+        partner search (``max_partners_per_side``) comes next and looks only
+        within it (the offsets that put the pair's centre line there: half
+        the offsets, half the cost; and each partner pair is one more
+        candidate that could pass the checks by chance: seed 1, B 11, a band
+        on the slab 54 px off, the sixth partner pair, was refused only by
+        the lowest-surface rule); the Hough edges' pairs beyond it last,
+        while nothing nearer is verified.
     section_px : float
         Length of the sections of the coarse search: 100 px, over which the
         disparity of a member seen 10 deg obliquely at 1 m changes by under
@@ -308,6 +324,7 @@ class RobustParams:
     coarse_step_px: int = 2
     coarse_along_px: float = 4.0
     max_partners_per_side: int = 2
+    aim_centre_frac: float = 0.1
     head_mad: float = 3.0
     screw_head_diameter_m: float = 0.0085
     min_relief_px: float = 1.5
@@ -867,6 +884,12 @@ class Pair:
         return np.stack([self.centre_p + self.overlap[0] * self.centre_d,
                          self.centre_p + self.overlap[1] * self.centre_d])
 
+    def line_distance_to(self, c: np.ndarray) -> float:
+        """Distance of point ``c`` (2,) from the centre LINE (where the member lies where its edges are
+        hidden or broken), px."""
+        (px, py), (dx, dy) = self.centre_p.tolist(), self.centre_d.tolist()
+        return abs((float(c[0]) - px) * dy - (float(c[1]) - py) * dx)
+
     def distance_to(self, c: np.ndarray) -> float:
         """Distance of point ``c`` (2,) from the centre SEGMENT, px."""
         # Scalar arithmetic: it is called for every pair, several times.
@@ -1145,7 +1168,10 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         px; a chunk's point lies between them) and ``d_px`` (K,) a disparity
         it cannot be accepted at or above (each chunk is searched within
         ``params.chunk_search_px`` of the sections' line and kept within
-        1.5 px of its integer start). True stops there, without chunk
+        1.5 px of its integer start); if it answers False, called again once
+        the chunks' integer disparities are known, with the chunks that have
+        one (a chunk without is never accepted; none left is giving up) and
+        1.5 px above each. True stops there, without chunk
         disparities and with ``extras["given_up"]`` True: the locator's test
         of whether a band can be nearer than some depth, without measuring it.
     below : float, optional
@@ -1289,10 +1315,11 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     dk = np.arange(-params.chunk_search_px, params.chunk_search_px + 1e-9, 1.0)
     pred = np.round(icpt + slope * (starts + 0.5 * clen))
     reach_px = 1.5
-    if give_up is not None and give_up(
-            centre_p + np.stack([starts, starts + clen], axis=1)[:, :, None] * centre_d, pred + dk[-1] + reach_px):
-        return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
+    ends = centre_p + np.stack([starts, starts + clen], axis=1)[:, :, None] * centre_d
+    given_up = BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
                          extras={"sigma": np.zeros(0), "aperture": np.zeros(0), "given_up": True})
+    if give_up is not None and give_up(ends, pred + dk[-1] + reach_px):
+        return given_up
     S = starts[:, None] + sf[None, :]  # (K, n_s)
     P = centre_p + S[:, :, None, None] * centre_d + r[None, None, :, None] * cn  # (K, n_s, n_r, 2)
     P = P.reshape(nchunk, -1, 2)
@@ -1336,6 +1363,12 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     zbest = Zn[np.arange(nchunk), kbest]
     hit = np.isfinite(Zk).any(axis=1) & (zbest >= params.min_zncc)
     d_int[hit] = shifts[np.flatnonzero(hit), kbest[hit]]
+    # Asked again with each chunk's integer disparity (a chunk is accepted
+    # only within reach_px of it, and one without is not): a band whose
+    # integer search reached the depths asked about but found its chunks
+    # farther gives up before the Gauss-Newton steps, most of the match.
+    if give_up is not None and (not hit.any() or give_up(ends[hit], d_int[hit] + reach_px)):
+        return given_up
     d = np.where(np.isfinite(d_int), d_int, pred)
     good = np.zeros(nchunk, dtype=bool)
     for _ in range(5):
@@ -1590,12 +1623,12 @@ def _reach_px(params: RobustParams, sc: float, c0: float, s0: float, s1: float, 
 
 def find_partner_pairs(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, centre: np.ndarray,
                        max_dist_px: float, known: list[Pair] | tuple = (),
-                       params: RobustParams = RobustParams()) -> list[Pair]:
+                       params: RobustParams = RobustParams(), max_line_px: float | None = None) -> list[Pair]:
     """Every pair of :class:`PartnerPairs` (the whole search), nearest ``centre`` first.
 
     Parameters and pairs as :class:`PartnerPairs`.
     """
-    return list(PartnerPairs(edges, gx, gy, centre, max_dist_px, known, params))
+    return list(PartnerPairs(edges, gx, gy, centre, max_dist_px, known, params, max_line_px))
 
 
 class PartnerPairs:
@@ -1604,7 +1637,7 @@ class PartnerPairs:
     The locator's fallback when no pair of the Hough edges is verified: each
     edge that comes within ``max_dist_px + width_px_range[1] / 2`` of
     ``centre`` gets its partners (:func:`find_partner_edges`) at the offsets
-    that put the pair's centre line within ``max_dist_px`` of ``centre``.
+    that put the pair's centre line within ``max_line_px`` of ``centre``.
     Each edge and partner must form a pair by :func:`find_pairs`, with the
     edges parallel to them, so that its "nothing between" test sees every
     long edge. A pair that repeats one of ``known`` or an earlier one (of an
@@ -1636,6 +1669,9 @@ class PartnerPairs:
     known : list of Pair
         Pairs already considered (of the Hough edges).
     params : RobustParams
+    max_line_px : float, optional
+        Largest distance of a pair's centre line from ``centre`` searched
+        for, px (the offsets of the partners); default ``max_dist_px``.
 
     Yields
     ------
@@ -1644,9 +1680,11 @@ class PartnerPairs:
     """
 
     def __init__(self, edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, centre: np.ndarray,
-                 max_dist_px: float, known: list[Pair] | tuple = (), params: RobustParams = RobustParams()) -> None:
+                 max_dist_px: float, known: list[Pair] | tuple = (), params: RobustParams = RobustParams(),
+                 max_line_px: float | None = None) -> None:
         self.edges, self.gx, self.gy, self.centre = edges, gx, gy, np.asarray(centre, float)
         self.max_dist_px, self.params = float(max_dist_px), params
+        line = self.max_dist_px if max_line_px is None else float(max_line_px)
         wmax = params.width_px_range[1]
         self.cos_tol = np.cos(np.deg2rad(params.pair_angle_deg))
         # The searched edges, their offset ranges, the centre in each one's
@@ -1657,7 +1695,7 @@ class PartnerPairs:
             if np.linalg.norm(e.p + t * e.d - self.centre) > max_dist_px + 0.5 * wmax:
                 continue
             c0 = float(e.offset(self.centre[None])[0])
-            lo, hi = max(-wmax, 2.0 * (c0 - max_dist_px)), min(wmax, 2.0 * (c0 + max_dist_px))
+            lo, hi = max(-wmax, 2.0 * (c0 - line)), min(wmax, 2.0 * (c0 + line))
             if hi <= lo:
                 continue
             sc = float(e.along(self.centre[None])[0])
@@ -1681,9 +1719,22 @@ class PartnerPairs:
         return self
 
     def __next__(self) -> Pair:
+        p = self.next_within(np.inf)
+        if p is None:
+            raise StopIteration
+        return p
+
+    def next_within(self, limit_px: float) -> Pair | None:
+        """The next pair if it lies within ``limit_px`` of ``centre``, else None (and nothing emitted).
+
+        The search goes only as far as a pair within ``limit_px`` needs (the
+        locator's tries after a member is verified want only the pairs within
+        ``ambiguity_px`` of it): nothing that :func:`_reach_px` puts beyond
+        ``limit_px``, or beyond the pairs it may repeat, is searched for.
+        """
         want = self.emitted + 1
         while True:
-            lim = self._threshold(want)
+            lim = self._threshold(want, limit_px)
             waiting = [w for w in self._waiting() if w <= lim]
             if not waiting:
                 break
@@ -1691,8 +1742,8 @@ class PartnerPairs:
                 self.level = min(waiting) + PARTNER_WAVE_PX
             self._search(min(lim, self.level))
         kept = sorted(self._kept()[1], key=lambda pd: pd[1])  # stable: ties in the search's order
-        if len(kept) < want:
-            raise StopIteration
+        if len(kept) < want or kept[want - 1][1] > limit_px:
+            return None
         self.emitted = want
         return kept[want - 1][0]
 
@@ -1752,12 +1803,16 @@ class PartnerPairs:
         return ((np.abs(p.width_px - QW) < 1.0) & (across < 1.0)
                 & (np.abs(along - QO).max(1) < 0.2 * (QO[:, 1] - QO[:, 0])))
 
-    def _repeat(self, p: Pair, q: Pair) -> bool:
-        key = (id(p), id(q))
-        if key not in self.rep_cache:
-            self.rep_cache[key] = bool(self._repeats_of(p, q.centre_p[None], q.centre_d[None],
-                                                        np.array([q.overlap]), np.array([q.width_px]))[0])
-        return self.rep_cache[key]
+    def _repeats(self, p: Pair, qs: list[Pair]) -> list[bool]:
+        """Which of the pairs ``qs`` ``p`` repeats (:meth:`_repeats_of`); remembered per two pairs, those not yet
+        tested in one call."""
+        cache = self.rep_cache
+        miss = [q for q in qs if (id(p), id(q)) not in cache]
+        if miss:
+            got = self._repeats_of(p, np.array([q.centre_p for q in miss]), np.array([q.centre_d for q in miss]),
+                                   np.array([q.overlap for q in miss]), np.array([q.width_px for q in miss]))
+            cache.update(zip([(id(p), id(q)) for q in miss], got.tolist()))
+        return [cache[(id(p), id(q))] for q in qs]
 
     def _add_pairs(self, new: list[tuple[dict, EdgeLine]]) -> None:
         """The pairs of each (item, new partner) and whether each passes: the "nothing between" test against
@@ -1813,28 +1868,29 @@ class PartnerPairs:
                     ordered.append(got)
         kept: list[tuple[Pair, float]] = []
         for p, d in ordered:
-            if not any(self._repeat(p, q) for q, _ in kept):
+            if not any(self._repeats(p, [q for q, _ in kept])):
                 kept.append((p, d))
         self.kept_at = (self.found, (ordered, kept))
         return ordered, kept
 
-    def _threshold(self, want: int) -> float:
+    def _threshold(self, want: int, cap_px: float) -> float:
         """Distance (px) beyond which no pair the search has not made can change the ``want`` nearest kept
-        ones: the ``want``-th nearest's, or that of a passing pair that one of them (or, in turn, of those)
-        repeats; inf while fewer are kept."""
+        ones, or those of them within ``cap_px``: the ``want``-th nearest's (inf while fewer are kept) or
+        ``cap_px`` if less, or that of a passing pair that one of those (or, in turn, of these) repeats."""
         ordered, kept = self._kept()
-        if len(kept) < want:
+        lim = min(sorted(d for _, d in kept)[want - 1] if len(kept) >= want else np.inf, cap_px)
+        if not np.isfinite(lim):
             return np.inf
-        lim = sorted(d for _, d in kept)[want - 1]
         rel = [i for i, (_, d) in enumerate(ordered) if d <= lim]
         seen = set(rel)
         while rel:
             i = rel.pop()
-            for j in range(i):
-                if j not in seen and self._repeat(ordered[i][0], ordered[j][0]):
+            js = [j for j in range(i) if j not in seen]
+            for j, rep in zip(js, self._repeats(ordered[i][0], [ordered[j][0] for j in js])):
+                if rep:
                     seen.add(j)
                     rel.append(j)
-        return max(ordered[i][1] for i in seen)
+        return max([lim] + [ordered[i][1] for i in seen])
 
 
 def _mask_heads(Lf: np.ndarray, head_radius_px: float, params: RobustParams) -> np.ndarray:

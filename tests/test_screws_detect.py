@@ -338,7 +338,12 @@ def test_cross_search_coarse_to_fine_finds_the_best_place_of_the_whole_square(ri
     a, b = np.divmod(res.reshape(len(res), -1).argmax(axis=1), 2 * k + 1)
     assert np.all((a > 1) & (a < 2 * k - 1) & (b > 1) & (b < 2 * k - 1))  # inside: the subpixel step is defined
     dy, dx = _peak_offsets(res, a, b)
-    assert np.abs(r - (ri - k + a + dy)).max() < 1e-9 and np.abs(c - (ci - k + b + dx)).max() < 1e-9
+    # The same whole pixel, and the same subpixel step to float32 rounding: the
+    # scores are float32 products whose summation order the BLAS picks by the
+    # matrix's shape (25 places or 121), a few ulp of a score; the parabola's
+    # curvature (>= ~0.01 near a peak) turns that into < 1e-5 px.
+    assert np.array_equal(np.floor(r - dy + 0.5), ri - k + a) and np.array_equal(np.floor(c - dx + 0.5), ci - k + b)
+    assert np.abs(r - (ri - k + a + dy)).max() < 1e-5 and np.abs(c - (ci - k + b + dx)).max() < 1e-5
     # and the cross is the head's: within 0.3 px of the true centre
     assert np.hypot(r - rows, c - cols).max() < 0.3
 

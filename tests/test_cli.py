@@ -35,3 +35,33 @@ def test_atomic_write_has_normal_permissions(tmp_path):
     os.umask(umask)
     assert p.stat().st_mode & 0o777 == 0o666 & ~umask
     assert list(tmp_path.iterdir()) == [p]  # no temp file left behind
+
+
+def test_unwritable_outputs_fail_first_in_one_line(tmp_path, capsys):
+    """An output path that cannot be written is bad input (exit 2, one line naming it), before any work."""
+    blocker = tmp_path / "f.json"
+    blocker.write_text("{}")
+    cases = [
+        (["experiment", "fig8", "--images-per-m", "10", "--length", "0.3", "--out", str(blocker / "f8")], blocker / "f8"),
+        (["render", "--png", str(tmp_path)], tmp_path),
+        (["locate", str(tmp_path), "--json", str(blocker / "x.json")], blocker / "x.json"),
+        (["run", str(tmp_path), "--overlay-dir", str(blocker / "ov")], blocker / "ov"),
+    ]
+    for argv, named in cases:
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        # one line, naming the output (locate and run refuse it before reading the recording)
+        assert len(err.splitlines()) == 1 and str(named) in err, (argv, err)
+
+
+def test_an_uncaught_os_error_is_one_line(tmp_path, capsys, monkeypatch):
+    from screwsight.commands import info
+
+    def boom(args):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "x"))
+
+    monkeypatch.setattr(info, "run", boom)
+    assert main(["info", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"screwsight info: error: {tmp_path / 'x'}: Permission denied"

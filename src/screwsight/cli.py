@@ -72,14 +72,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ScrewsightError as exc:
         print(f"screwsight {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        # A file operation no screwsight check caught (most are: reads and atomic
+        # writes raise ScrewsightError): still one line naming the file.
+        if isinstance(exc, BrokenPipeError):
+            return _broken_pipe()
+        names = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        print(f"screwsight {args.command}: error: {names or 'file'}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"screwsight {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        # Output piped into e.g. `head`: stop quietly, as Unix tools do.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 141
+
+
+def _broken_pipe() -> int:
+    """Output piped into e.g. `head`: stop quietly, as Unix tools do."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

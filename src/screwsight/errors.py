@@ -13,6 +13,7 @@ __all__ = [
     "RecordingError",
     "ImageError",
     "TransformError",
+    "OutputError",
 ]
 
 
@@ -34,3 +35,7 @@ class ImageError(ScrewsightError):
 
 class TransformError(ScrewsightError):
     """A homogeneous transform is not a rigid 4x4 matrix."""
+
+
+class OutputError(ScrewsightError):
+    """An output file or folder cannot be written (no such folder, a file in the way, no permission, disk full)."""

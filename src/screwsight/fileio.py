@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from .errors import ScrewsightError
+from .errors import OutputError, ScrewsightError
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "to_jsonable", "read_bytes", "read_json"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "to_jsonable", "read_bytes", "read_json",
+           "check_output_file", "check_output_dir"]
 
 # The process umask, read once (os.umask can only be read by setting it).
 _UMASK = os.umask(0)
@@ -28,11 +30,69 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temp file in the same folder, fsync, rename, fsync the folder."""
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def check_output_dir(path: str | os.PathLike[str]) -> Path:
+    """Make sure results can be written into folder ``path`` (created if missing), before the work that makes them.
+
+    Raises
+    ------
+    OutputError
+        ``PATH: cannot write here (...)``: a file in the way, no permission, a read-only file system.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _probe(path, path)
+    return path
+
+
+def _probe(folder: Path, named: Path) -> None:
+    """Create ``folder`` if missing and write a temp file in it; an OSError is one line naming ``named``."""
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise OutputError(f"{named}: cannot write here ({existing} is a file, not a folder)")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        # A real write: os.access misses read-only mounts and ACLs.
+        fd, tmp = tempfile.mkstemp(prefix=".screwsight-check.", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OutputError(f"{named}: cannot write here ({_why(exc)})") from None
+
+
+def check_output_file(path: str | os.PathLike[str]) -> Path:
+    """Make sure a result file can be written at ``path`` (its folder created if missing), before the work.
+
+    Raises
+    ------
+    OutputError
+        ``PATH: is a folder`` or ``PATH: cannot write here (...)``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder, expected a file name")
+    _probe(path.parent, path)
+    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temp file in the same folder, fsync, rename, fsync the folder.
+
+    Raises
+    ------
+    OutputError
+        ``PATH: cannot write (...)``, one line naming the file (the old file, if any, is untouched).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: cannot write (is a folder)")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({_why(exc)})") from None
     try:
         # mkstemp makes the file 0600; a result file gets the usual 0666 & ~umask.
         os.fchmod(fd, 0o666 & ~_UMASK)
@@ -42,11 +102,13 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
             os.fsync(f.fileno())
         os.replace(tmp, path)
         _fsync_dir(path.parent)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError):
+            raise OutputError(f"{path}: cannot write ({_why(exc)})") from None
         raise
     return path
 
@@ -57,7 +119,15 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
 
 
 def to_jsonable(obj: Any) -> Any:
-    """Convert numpy scalars and arrays (recursively) into plain JSON types."""
+    """Convert numpy scalars and arrays (recursively) into plain JSON types; NaN and infinities become ``None``.
+
+    JSON has no NaN (RFC 8259): Python's ``json`` would write the bare token
+    ``NaN``, which strict readers (JavaScript, jq, Go, Rust's serde) refuse. A
+    figure that is undefined (a recall with no true screw, a median of no
+    value) is ``null`` in every result file.
+    """
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -65,7 +135,7 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return to_jsonable(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        return to_jsonable(obj.item())
     if isinstance(obj, Path):
         return str(obj)
     return obj
@@ -73,7 +143,8 @@ def to_jsonable(obj: Any) -> Any:
 
 def atomic_write_json(path: str | os.PathLike[str], obj: Any, indent: int | None = 2) -> Path:
     """Atomic JSON write; numpy values are converted."""
-    return atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent) + "\n")
+    # allow_nan=False: to_jsonable has replaced every non-finite float; any left is a bug, not a file.
+    return atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent, allow_nan=False) + "\n")
 
 
 def read_bytes(path: str | os.PathLike[str], error: type[ScrewsightError] = ScrewsightError) -> bytes:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+from collections.abc import Callable
 
 EXPERIMENTS = {
     "table1": "Table 1: LGS angle error under lighting cases A, B, C",
@@ -30,5 +31,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             raise
         ep = exps.add_parser(name, help=help_text)
         mod.add_arguments(ep)
-        ep.set_defaults(func=mod.run)
+        ep.set_defaults(func=_out_checked_first(mod.run))
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _out_checked_first(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """``run``, after checking that its ``--out`` folder can be written: an experiment takes minutes, then writes."""
+    def checked(args: argparse.Namespace) -> int:
+        from ..fileio import check_output_dir
+
+        if getattr(args, "out", None):
+            check_output_dir(args.out)
+        return run(args)
+    return checked

@@ -32,10 +32,14 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..cli import EXIT_NOT_FOUND, EXIT_OK
-    from ..fileio import atomic_write_bytes, atomic_write_json
+    from ..fileio import atomic_write_bytes, atomic_write_json, check_output_file
     from ..lgs import draw_overlay, locate_in_recording, member_errors
     from ..lgs.locate import nearest_gt_member
     from ..recording import Recording
+
+    for path in (args.json, args.overlay):  # checked before the work; the JSON is written before the overlay
+        if path:
+            check_output_file(path)
 
     rec = Recording(args.recording)
     for w in getattr(rec, "warnings", []):

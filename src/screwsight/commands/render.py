@@ -79,10 +79,12 @@ def run(args: argparse.Namespace) -> int:
     import cv2
 
     from ..errors import ScrewsightError
-    from ..fileio import atomic_write_bytes
+    from ..fileio import atomic_write_bytes, check_output_file
     from ..sim.poses import load_poses, look_up_pose, teach_pose
     from ..sim.world import World
     from .simulate import build_scene
+
+    check_output_file(args.png)  # before the render
 
     scene = build_scene(args)
     if args.member is not None:

@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..cli import EXIT_OK
-    from ..fileio import atomic_write_bytes, atomic_write_json
+    from ..fileio import atomic_write_bytes, atomic_write_json, check_output_dir, check_output_file
     from ..lgs import locate_in_recording
     from ..recording import Recording
     from ..screws.mapping import evaluate_pass, map_pass
@@ -64,6 +64,11 @@ def run(args: argparse.Namespace) -> int:
     from ..screws.strip import strip_polygon_px
 
     t_start = time.perf_counter()
+    # Where the results go, checked before the work that makes them.
+    if args.json:
+        check_output_file(args.json)
+    if args.overlay_dir:
+        check_output_dir(args.overlay_dir)
     # Lenient: a frame line without a usable pose is skipped and listed, the run goes on (issue 6).
     rec = Recording(args.recording, skip_bad_frames=True)
     for w in getattr(rec, "warnings", []):
@@ -134,6 +139,10 @@ def run(args: argparse.Namespace) -> int:
         lines.append(f"  3D map vs truth (member {ev['member_id']}): recall {mp['recall']:.3f} "
                      f"({mp['matched']}/{mp['true_screws']}), precision {mp['precision']:.3f}, error median "
                      f"{mp['error_median_mm']:.2f} mm, p95 {mp['error_p95_mm']:.2f} mm")
+    out["timings"]["total_s"] = round(time.perf_counter() - t_start, 3)
+    # The result file first: the overlays are for a person to look at, the map is what the robot needs.
+    if args.json:
+        atomic_write_json(args.json, out)
     if args.overlay_dir:
         from pathlib import Path
 
@@ -158,8 +167,5 @@ def run(args: argparse.Namespace) -> int:
                                  title=f"frame {fd.index}  {args.method}")
             ok, buf = cv2.imencode(".png", ov)
             atomic_write_bytes(d / f"frame_{fd.index:06d}.png", np.asarray(buf).tobytes())
-    out["timings"]["total_s"] = round(time.perf_counter() - t_start, 3)
-    if args.json:
-        atomic_write_json(args.json, out)
     print("\n".join(lines))
     return EXIT_OK

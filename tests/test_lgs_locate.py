@@ -219,7 +219,10 @@ def test_two_members_equally_near_the_centre_are_ambiguous(rig):
     ms = [([-1, -0.075, Z_FACE], [1, -0.075, Z_FACE], 0.025), ([-1, 0.075, Z_FACE], [1, 0.075, Z_FACE], 0.025)]
     L, R = render_pair(rig, T, ms, z_face=Z_FACE, seed=4)
     res = locate_member(L, R, rig, T)
-    assert res.status == "ambiguous" and "two members" in res.reason and res.member is None
+    assert res.status == "not_found" and res.ambiguous and "two members" in res.reason and res.member is None
+    # the result file keeps the spec's two statuses and states the ambiguity beside them
+    out = res.to_json()
+    assert out["status"] == "not_found" and out["ambiguous"] is True and out["member"] is None
 
 
 def test_bad_input_raises_named_errors(rig, scene_one):

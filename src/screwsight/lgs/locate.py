@@ -56,7 +56,10 @@ class LocateResult:
     Attributes
     ----------
     status : str
-        ``ok``, ``not_found`` or ``ambiguous``.
+        ``ok`` or ``not_found`` (the result file's two values).
+    ambiguous : bool
+        ``not_found`` because two members lie equally near the image centre
+        (the operator must aim at one); ``reason`` says which.
     reason : str or None
         Why not ``ok``.
     frame : int or None
@@ -83,6 +86,7 @@ class LocateResult:
 
     status: str
     reason: str | None = None
+    ambiguous: bool = False
     frame: int | None = None
     member: MemberEstimate | None = None
     segment_px: np.ndarray | None = None
@@ -110,6 +114,8 @@ class LocateResult:
         }
         if self.reason:
             out["reason"] = self.reason
+        if self.ambiguous:
+            out["ambiguous"] = True
         out.update({
             "method": self.method,
             "horizontal": self.horizontal,
@@ -185,9 +191,8 @@ class _Geometry:
         return self.to_raw(seg[0] + t * (seg[1] - seg[0]))
 
 
-def _not_found(reason: str, method: str, horizontal: bool, timings: dict, status: str = "not_found",
-               **kw: Any) -> LocateResult:
-    return LocateResult(status=status, reason=reason, method=method, horizontal=horizontal,
+def _not_found(reason: str, method: str, horizontal: bool, timings: dict, **kw: Any) -> LocateResult:
+    return LocateResult(status="not_found", reason=reason, method=method, horizontal=horizontal,
                         timings_ms=timings, **kw)
 
 
@@ -653,7 +658,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if not _same_member(best, other):
             return _not_found(
                 f"two members equally near the image centre ({best['dist']:.0f} px and {other['dist']:.0f} px);"
-                " aim the camera at one", "robust", horizontal, timings, status="ambiguous", lines=lines,
+                " aim the camera at one", "robust", horizontal, timings, ambiguous=True, lines=lines,
                 group=group, segment_px=seg_raw, width_px=best["pair"].width_px)
     return LocateResult(
         status="ok", member=MemberEstimate(best["q"], best["v"], best["w_m"]), segment_px=seg_raw,
@@ -742,8 +747,9 @@ def locate_member(
     Returns
     -------
     LocateResult
-        ``status`` ``ok`` with ``member``; otherwise ``not_found`` or
-        ``ambiguous`` with ``reason`` (never a guessed line).
+        ``status`` ``ok`` with ``member``; otherwise ``not_found`` with
+        ``reason`` (and ``ambiguous`` where two members are equally near the
+        centre; never a guessed line).
 
     Raises
     ------

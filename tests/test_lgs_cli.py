@@ -72,3 +72,19 @@ def test_table1_smoke(tmp_path, capsys):
     assert csv[0].startswith("case,run,scene_seed") and len(csv) == 3  # one run, two methods
     md = (out / "table1.md").read_text()
     assert "| C | robust |" in md and "| C | paper |" in md and "1.8 / 0.4" in md
+
+
+@pytest.mark.slow
+def test_the_papers_method_hands_on_no_made_up_line(tmp_path, capsys):
+    """Default scene, morning: the paper's nearest group is one edge (width 0) and its PCA line through the
+    SGBM depths stands 84 deg off, nearly vertical; that is `not_found` (exit 3, reason), and ours finds the
+    joist on the same pair."""
+    rec = tmp_path / "rec"
+    assert main(["simulate", "--scene", "default", "--lighting", "morning", "--teach-only", "--out", str(rec)]) == 0
+    js = tmp_path / "p.json"
+    capsys.readouterr()
+    assert main(["locate", str(rec), "--method", "paper", "--json", str(js)]) == EXIT_NOT_FOUND
+    r = json.loads(js.read_text())
+    assert r["status"] == "not_found" and r["member"] is None and "vertical" in r["reason"]
+    assert "not_found" in capsys.readouterr().err
+    assert main(["locate", str(rec), "--json", str(js)]) == EXIT_OK

@@ -322,3 +322,16 @@ def test_screw_heads_below_the_face_do_not_pull_its_height(rig):
     texture's disparity noise (about 0.05 px, 1 mm) plus margin."""
     m, T, L, R = screwed_face_view(rig, z_face=Z_FACE, face_texture=60.0)
     assert_face_height_found(rig, m, T, L, R)
+
+
+def test_a_fitted_line_that_is_no_member_is_refused():
+    """A line within 10 deg of vertical: no underside face to pass under."""
+    from screwsight.lgs.locate import _not_a_member
+    from screwsight.member import MemberEstimate
+
+    level = MemberEstimate(np.array([0.0, 0, 1.5]), np.array([1.0, 0, 0]), 0.025)
+    assert _not_a_member(level) is None
+    steep = np.array([np.sin(np.radians(9.0)), 0.0, np.cos(np.radians(9.0))])  # 9 deg from vertical
+    assert "vertical" in _not_a_member(MemberEstimate(level.point, steep, 0.025))
+    tilted = np.array([np.sin(np.radians(11.0)), 0.0, np.cos(np.radians(11.0))])  # 11 deg: a steep but real member
+    assert _not_a_member(MemberEstimate(level.point, tilted, 0.025)) is None

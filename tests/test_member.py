@@ -24,6 +24,10 @@ def test_member_json_errors(tmp_path):
     p.write_text('{"point": [0, 0, 1.5], "direction": [2, 0, 0], "width": 0.025}')
     m = load_member_json(p)
     np.testing.assert_allclose(m.direction, [1, 0, 0])
+    # a member has a face: width 0 is no strip to detect screws on
+    p.write_text('{"point": [0, 0, 1.5], "direction": [1, 0, 0], "width": 0}')
+    with pytest.raises(MemberFileError, match=r"m\.json.*width: must be > 0"):
+        load_member_json(p)
 
 
 

@@ -141,6 +141,27 @@ def test_run_without_teach_frame_exits_3(tmp_path, rig, frames):
     assert d["status"] == "not_found" and "teach" in d["reason"]
 
 
+def test_run_refuses_a_located_member_without_face_width(tmp_path, rig, frames, monkeypatch):
+    """The paper's locator can end on one edge (width 0): a line, but no strip to detect on: exit 3, not a run."""
+    import screwsight.lgs
+    from screwsight.cli import main
+    from screwsight.lgs.locate import LocateResult
+    from screwsight.member import MemberEstimate
+    from screwsight.recording import RecordingWriter
+
+    rec = tmp_path / "rec"
+    with RecordingWriter(rec, rig) as w:
+        for k, f in enumerate(frames[:3]):
+            w.write(f.load_left(), f.load_right(), f.T_base_camera, stamp=float(k), role="teach" if k == 0 else "pass")
+    edge = LocateResult(status="ok", frame=0, member=MemberEstimate(MEMBER.point, MEMBER.direction, 0.0),
+                        method="paper")
+    monkeypatch.setattr(screwsight.lgs, "locate_in_recording", lambda *a, **k: edge)
+    out = tmp_path / "out.json"
+    assert main(["run", str(rec), "--locate-method", "paper", "--json", str(out)]) == 3
+    d = json.loads(out.read_text())
+    assert d["status"] == "not_found" and "no face width" in d["reason"] and d["screws"] == []
+
+
 @pytest.mark.parametrize("dz", [-0.007, 0.004])
 def test_map_absorbs_locator_height_error(rig, truth, frames, dz):
     """A member line several mm too low or high (scene 4 afternoon: 7.7 mm low) still maps every screw.

@@ -120,8 +120,8 @@ class MemberEstimate:
             width = float(width)
         except (TypeError, ValueError):
             raise MemberFileError(f"{where}.width: not a number: {width!r}") from None
-        if not math.isfinite(width) or width < 0:
-            raise MemberFileError(f"{where}.width: must be >= 0, got {width}")
+        if not math.isfinite(width) or width <= 0:
+            raise MemberFileError(f"{where}.width: must be > 0 m (a member's face), got {width}")
         return cls(vals["point"], vals["direction"] / norm, width)
 
     @classmethod

@@ -89,6 +89,11 @@ def run(args: argparse.Namespace) -> int:
         if not loc.ok or loc.member is None:
             return _not_found(args, f"no member on the teach frame {rec.teach.index}: {loc.reason}",
                               {"locate": loc.to_json()})
+        if not loc.member.width_m > 0:
+            # The paper's locator, its nearest group one edge: a line, but no face to bound the strip.
+            return _not_found(args, f"the {loc.method} locator measured no face width on the teach frame "
+                                    f"{rec.teach.index} (one edge): no strip to detect screws on",
+                              {"locate": loc.to_json()})
         member = loc.member
         loc_frame = loc.frame
         loc_info = {"frame": loc.frame, "method": loc.method, "segment_px": loc.to_json()["segment_px"]}

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ..member import MemberEstimate
+from ..member import MemberEstimate, SteepMemberError
 from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
@@ -196,6 +196,22 @@ def _not_found(reason: str, method: str, horizontal: bool, timings: dict, **kw: 
                         timings_ms=timings, **kw)
 
 
+def _not_a_member(member: MemberEstimate) -> str | None:
+    """Why a fitted line cannot be a ceiling member's (``None`` if it can): within 10 deg of vertical.
+
+    Such a line has no underside face to pass under (every later step would
+    refuse it): its stereo points were off the member, so the locate says
+    ``not_found`` instead of handing it on. (A face width of 0, the paper's
+    nearest group being one edge, still gives that edge's line and angle: Table
+    1 measures the angle; ``screwsight run`` refuses such a member.)
+    """
+    try:
+        member.R_base_member()
+    except SteepMemberError as exc:
+        return f"the 3D line is no ceiling member's: {exc} (stereo points off the member)"
+    return None
+
+
 def _clip_hough(rho: float, theta: float, W: int, H: int) -> np.ndarray:
     """End points (2, 2) of a Hough line clipped to the image (long enough either way)."""
     L = float(np.hypot(W, H))
@@ -298,8 +314,14 @@ def _locate_paper(gl, gr, geom, horizontal, expected_width_m, timings, params: P
     dist = np.linalg.norm((P - q) - np.outer((P - q) @ v, v), axis=1)
     depth = float(np.median(((P - geom.c) @ geom.T[:3, 2])))
     timings["fit"] = (time.perf_counter() - t) * 1e3
+    member = MemberEstimate(q, v, det.width_px * depth / geom.f)
+    # The published method has no check of its own output; ours must not hand on a line that is no member's.
+    why = _not_a_member(member)
+    if why:
+        return _not_found(why, "paper", horizontal, timings, lines=lines, group=group, segment_px=seg_raw,
+                          width_px=det.width_px)
     return LocateResult(
-        status="ok", member=MemberEstimate(q, v, det.width_px * depth / geom.f), segment_px=seg_raw,
+        status="ok", member=member, segment_px=seg_raw,
         width_px=det.width_px, lines=lines, group=group, n_points_3d=int(len(P)),
         residual_m=float(np.sqrt(np.mean(dist ** 2))), method="paper", horizontal=horizontal,
         timings_ms=timings,

@@ -52,6 +52,20 @@ def test_mobile_base_covers_a_long_stretch(arm, name):
     assert mp.station_of == sorted(mp.station_of)
 
 
+def test_mobile_base_drives_back_for_a_stretch_behind_its_reach(arm):
+    """A stretch centred on the base reaches behind station 0's workspace: the base drives back first."""
+    m = MEMBERS["along_x"]
+    reach_start = plan_pass(m, arm).lambda_range[0]
+    assert reach_start > -1.55  # the stretch starts behind what the arm reaches from here
+    mp = plan_pass_mobile(m, arm, (-1.55, 1.55))
+    assert not [c for c in mp.cut if c["side"] == "start"]
+    assert mp.lambdas[0] < -1.55 + 1 / 30 and mp.lambdas[-1] > 1.55 - 1 / 30
+    s0 = mp.stations[0].T_base_station[:3, 3]
+    assert s0[0] < 0 and abs(s0[1]) < 1e-12 and abs(s0[2]) < 1e-12  # back along the member, on the floor
+    P = np.array([T[:3, 3] for T in mp.waypoints])
+    np.testing.assert_allclose(np.linalg.norm(np.diff(P, axis=0), axis=1), 1 / 30, atol=1e-12)
+
+
 def test_mobile_base_runs_out_of_stations(arm):
     mp = plan_pass_mobile(MEMBERS["along_x"], arm, (-0.6, 5.0), max_stations=2)
     assert len(mp.stations) == 2

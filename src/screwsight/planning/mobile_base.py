@@ -5,8 +5,9 @@ can be solved considering a mobile base"). The base drives on the floor parallel
 member (its horizontal direction ``h``), without turning, and stops at *stations*; at
 each the arm flies the part of the pass it reaches. Frames:
 
-- ``base`` (the recording's frame, z up) is the base frame at station 0; the base at
-  station ``j`` is ``T_base_station_j = Trans(s_j h)``;
+- ``base`` (the recording's frame, z up) is the base frame where the base stands now; the
+  base at station ``j`` is ``T_base_station_j = Trans(s_j h)`` (``s_0 = 0``, unless the
+  stretch starts behind the arm's reach: then the base first drives back, ``s_0 < 0``);
 - a station's joints are the arm's, so ``T_base_camera = T_base_station_j @ FK(q)``.
 
 All waypoints of all stations lie on one grid ``lambda_0 + k/N``: the spacing stays
@@ -38,7 +39,7 @@ class Station:
     Attributes
     ----------
     T_base_station : ndarray (4, 4)
-        The arm's base at this stop, in ``base`` (station 0's frame).
+        The arm's base at this stop, in ``base`` (the base's frame before it drives).
     plan : PassPlan
         The pass part, planned in the station's own frame.
     """
@@ -124,7 +125,7 @@ def plan_pass_mobile(
     Parameters
     ----------
     member : MemberLike
-        In ``base`` (station 0's frame).
+        In ``base`` (the base's frame before it drives).
     arm : PA10Arm
     lambda_range : (float, float)
         The stretch of the member line to cover, m (the line's parameter).
@@ -157,7 +158,10 @@ def plan_pass_mobile(
     # station's workspace is put, just behind the next grid point).
     a0 = plan_pass(m, arm, offset_m, images_per_m).lambda_range[0]
     vh = float(v @ h)
-    s = 0.0
+    # A stretch that starts behind the reach from here: the base first drives back
+    # so that station 0's workspace starts overlap_m behind it (the stations then
+    # go forward as usual); otherwise station 0 is where the base stands.
+    s = (lo - overlap_m - a0) * vh if lo < a0 else 0.0
     next_lam: float | None = None
     for j in range(max_stations):
         T_base_station = make_transform(np.eye(3), s * h)

@@ -286,8 +286,9 @@ def generate_scene(
     slab_gap_m : float, optional
         Joist face to slab, metres; random in 0.3-0.8 (0.5 for ``default``).
     canvas : (int, int)
-        Offscreen render buffer the model declares (the world's ideal
-        pinhole canvas must fit).
+        Offscreen render buffer the model declares; ``World`` enlarges it
+        to what its pinhole canvas needs (840x640 px per eye for the
+        Bumblebee2 rig, both eyes side by side).
 
     Returns
     -------

@@ -53,3 +53,32 @@ def test_pass_independent_of_worlds_and_passes_before():
     assert np.array_equal(alone_imgs, after_imgs)
     for m in alone_map:
         assert np.array_equal(np.array(alone_map[m]), np.array(after_map[m]))
+
+
+def test_the_arm_flight_is_the_planned_pass_as_the_pa10_flies_it():
+    """``--flight arm``: the PA-10's pass along the detectors' line, 0.3 m below it, with the servo error."""
+    import numpy as np
+
+    from screwsight.evaluate._screwpass import PassSimulator
+    from screwsight.member import MemberEstimate
+
+    sim = PassSimulator("default", "morning")
+    try:
+        g = MemberEstimate.from_any(sim.member_gt)
+        # a line 2 mm beside the truth, as a locator's: the arm follows it, not the truth
+        est = MemberEstimate(g.point + np.cross([0, 0, 1.0], g.direction) * 0.002, g.direction, g.width_m)
+        Ts = sim.poses(10, 1.0, flight="arm", member=est)
+        again = sim.poses(10, 1.0, flight="arm", member=est)
+    finally:
+        sim.close()
+    P = np.array([T[:3, 3] for T in Ts])
+    assert 9 <= len(P) <= 11  # 10 images over 1 m, as far as the arm reaches
+    rel = P - est.point
+    off = rel - np.outer(rel @ est.direction, est.direction)
+    # 0.3 m below the estimated line to the servo error (1e-4 rad a joint: well under a millimetre here)
+    np.testing.assert_allclose(off[:, 2], -0.3, atol=1e-3)
+    assert np.abs(np.linalg.norm(off[:, :2], axis=1)).max() < 1e-3
+    np.testing.assert_allclose(np.diff(rel @ est.direction), 0.1, atol=1e-3)
+    # not the ideal pass: the servo error moves each image, and the same draw comes again
+    assert np.abs(off[:, 2] + 0.3).max() > 1e-6
+    assert all(np.array_equal(a, b) for a, b in zip(Ts, again))

@@ -58,6 +58,9 @@ def common_arguments(parser, ipm_default: str) -> None:
                         help="comma-separated scene seeds ('default' or integers), default: default")
     parser.add_argument("--images-per-m", default=ipm_default, help=f"comma-separated (default {ipm_default})")
     parser.add_argument("--length", type=float, default=1.0, help="pass length, m (default 1.0, the paper's)")
+    parser.add_argument("--flight", choices=("arm", "straight"), default="straight",
+                        help="the pass: 'arm' flies the PA-10 along the detectors' member line (the closed loop: "
+                             "its IK, reach and servo error); 'straight' the ideal pass under the true member")
     parser.add_argument("--member", choices=("locate", "gt"), default="locate",
                         help="member line for the detectors: the locator's estimate (default; the truth if it "
                              "finds none) or the ground truth")
@@ -111,12 +114,45 @@ class PassSimulator:
     def close(self) -> None:
         self.world.close()
 
-    def frames(self, images_per_m: float, length_m: float = 1.0, offset_m: float = 0.3,
-               progress: Progress | None = None) -> list[SimFrame]:
-        from ..sim.poses import pass_poses
+    def poses(self, images_per_m: float, length_m: float = 1.0, offset_m: float = 0.3, *,
+              flight: str = "straight", member: object = None, servo_error_rad: float = 1e-4) -> list[np.ndarray]:
+        """The pass's camera poses ``T_base_camera`` (4, 4), centred under the middle of the true member.
 
+        ``flight="straight"``: :func:`screwsight.sim.poses.pass_poses` under
+        the true member (the ideal pass). ``flight="arm"``: the closed loop's
+        pass: :func:`screwsight.planning.plan_pass` of the PA-10 along
+        ``member`` (the line the detectors are given, e.g. the locator's),
+        each waypoint's joints plus N(0, ``servo_error_rad``) per joint (a
+        draw seeded by the scene and the rate), imaged at their forward
+        kinematics, as :func:`screwsight.pipeline.run_closed_loop` flies it;
+        cut where the arm's reach ends.
+        """
+        if flight == "straight":
+            from ..sim.poses import pass_poses
+
+            return pass_poses(self.member_gt, images_per_m, offset_m, length_m=length_m)
+        if flight != "arm":
+            raise ValueError(f"flight {flight!r}: expected 'straight' or 'arm'")
+        import zlib
+
+        from ..planning import PA10Arm
+        from ..planning.trajectory import plan_pass
+
+        arm = PA10Arm()
+        est = MemberEstimate.from_any(member if member is not None else self.member_gt)
+        g = self.member_gt
+        lam0 = float(((g.start + g.end) / 2 - est.point) @ est.direction)
+        plan = plan_pass(est, arm, offset_m, int(round(images_per_m)),
+                         lambda_range=(lam0 - length_m / 2, lam0 + length_m / 2))
+        rng = np.random.default_rng(zlib.crc32(f"{self.seed}|{images_per_m:g}".encode()))
+        return [arm.fk(arm.clip(q + rng.normal(0.0, servo_error_rad, 7))) for q in plan.joints]
+
+    def frames(self, images_per_m: float, length_m: float = 1.0, offset_m: float = 0.3,
+               progress: Progress | None = None, *, flight: str = "straight",
+               member: object = None) -> list[SimFrame]:
+        """The pass's rendered frames (see :meth:`poses`); a pose rendered before is reused."""
         out = []
-        for k, T in enumerate(pass_poses(self.member_gt, images_per_m, offset_m, length_m=length_m)):
+        for k, T in enumerate(self.poses(images_per_m, length_m, offset_m, flight=flight, member=member)):
             key = tuple(np.round(T[:3, 3], 6))
             f = self._cache.get(key)
             if f is None:

@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
             member, source = sim.member(args.member)
             sources.add(source)
             for rate in rates:
-                frames = sim.frames(rate, args.length, progress=bar)
+                frames = sim.frames(rate, args.length, progress=bar, flight=args.flight, member=member)
                 res = run_methods(frames, sim.rig, member)
                 for meth, r in res.items():
                     ev = evaluate_pass(r, sim.scene.ground_truth, sim.rig, member_id=sim.member_gt.id)

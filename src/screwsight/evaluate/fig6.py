@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         sim = PassSimulator(seed, light)
         member, src = sim.member(args.member)
         sources.add(src)
-        res = run_methods(sim.frames(rate, args.length, progress=bar), sim.rig, member)
+        res = run_methods(sim.frames(rate, args.length, progress=bar, flight=args.flight, member=member), sim.rig, member)
         for meth, r in res.items():
             for fd in r.frames:
                 best = max((c.score for c in fd.candidates), default=float("nan"))

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     bar = Progress(sum(len(pass_poses(g, r, 0.3, length_m=args.length)) for r in rates), "fig8")
     counts = {}
     for rate in rates:
-        res = run_methods(sim.frames(rate, args.length, progress=bar), sim.rig, member)
+        res = run_methods(sim.frames(rate, args.length, progress=bar, flight=args.flight, member=member), sim.rig, member)
         for meth, r in res.items():
             ps = score_pass(r.frames, r.poses, sim.rig.left, sim.scene.ground_truth.screws, g.id)
             counts[(meth, rate)] = [ps.detections.get(s.id, 0) for s in ten]

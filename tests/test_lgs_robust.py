@@ -457,6 +457,34 @@ def test_zncc_with_samples_missing_on_either_side_is_the_direct_one():
     assert np.isnan(z[2, 4])
 
 
+def test_zncc_of_float32_samples_with_some_rows_missing_is_the_float64_one():
+    """Float32 samples as ``sample_image`` gives them (a bright face, grey
+    levels 200 +- 3: the sums of squares cancel to 1 part in 4000), some
+    shifts with samples missing and the others whole, with and without
+    samples missing in the template: every row's ZNCC is the float64
+    correlation over the samples finite on both sides, to 1e-5 (the
+    template's squares are float32: 3e-6 here). The rows with nothing
+    missing are no exception: with the float32 template's own float32 sums
+    (the all-finite case's) they would be about 1e-4 off."""
+    from screwsight.lgs.robust import _zncc_batch
+
+    rng = np.random.default_rng(11)
+    K, N, M = 4, 9, 700
+    L = rng.normal(200.0, 3.0, (K, M)).astype(np.float32)
+    R = (L[:, None, :] + rng.normal(0.0, 2.0, (K, N, M))).astype(np.float32)
+    L[1, :30] = np.nan  # the template short of some samples
+    R[0, 6:, :120] = np.nan  # the largest shifts past the image's side
+    R[1, 8, 500:] = np.nan
+    R[3, 2, 5:9] = np.nan
+    z = _zncc_batch(L, R)
+    for k in range(K):
+        for j in range(N):
+            ok = np.isfinite(L[k]) & np.isfinite(R[k, j])
+            a = L[k, ok].astype(float) - L[k, ok].astype(float).mean()
+            b = R[k, j, ok].astype(float) - R[k, j, ok].astype(float).mean()
+            assert z[k, j] == pytest.approx((a @ b) / np.sqrt((a @ a) * (b @ b)), abs=1e-5), (k, j)
+
+
 def test_band_match_gives_up_below_a_disparity_no_chunk_can_reach():
     """``match_band``'s ``give_up`` is told a disparity that no chunk it
     accepts reaches, after the coarse stage and again, tighter, after the

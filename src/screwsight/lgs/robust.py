@@ -1071,6 +1071,7 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
 
     ``template``: :func:`_zncc_template` of ``L``, when already computed."""
     fL, nL, all_fL, Lz, sL, sLL = template if template is not None else _zncc_template(L)
+    R_in = R
     R = np.asarray(R, float)
     # All of R finite (the usual case) is all its row sums finite: the
     # samples are grey levels or NaN (outside the image), so no sum of them
@@ -1088,18 +1089,41 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
         sRR, sLR = np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
     else:
         # Some right samples missing (a shift past the image's side): the
-        # sums over the samples finite on both sides, the template's sums
-        # included. The template's count and sums per shift as one product
-        # of the mask with [1, L, L^2] (zero where the template is missing),
-        # the right's as above: no (K, N, M) copies of the template (a wide
-        # band's coarse search at large disparities 15.6 -> 11.4 ms; the sums
-        # in another order than the einsums they replace: equal to ~1e-15).
-        ok = fL[:, None, :] & np.isfinite(R)
-        Rz = np.where(ok, R, 0.0)
-        T3 = np.stack([fL.astype(float), Lz, Lz * Lz], axis=2)  # (K, M, 3)
-        nLL = np.matmul(ok.astype(float), T3)  # (K, N, 3)
-        n, sL, sLL = nLL[..., 0], nLL[..., 1], nLL[..., 2]
-        sR, sRR, sLR = Rz.sum(2), np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
+        # sums over the samples finite on both sides. The right's as above,
+        # with the missing samples zeroed in place (our float64 copy). The
+        # template's count and sums: a row with nothing missing has the
+        # template's own (as above); only the others (a fifth of the rows
+        # in the slow runs' wide bands, whose shifts reach past the image's
+        # side for part of the band) take them per row, as the product of
+        # their mask with [1, L, L^2] (zero where the template is missing).
+        # The whole rows' template sums in another order than that product:
+        # the ZNCCs equal to ~1e-12 (these calls 1.5x faster: the mask's
+        # float copy and its product were most of them).
+        miss = np.isnan(R)
+        whole = ~miss.any(axis=2)  # (K, N) rows with every right sample
+        if R is R_in:
+            R = R.copy()
+        np.copyto(R, 0.0, where=miss)
+        if not all_fL:
+            np.copyto(R, 0.0, where=~fL[:, None, :])
+        Rz = R
+        T = np.stack([fL.astype(float), Lz, Lz * Lz])  # (3, K, M): the mask's products' factors
+        # The whole rows' template sums in float64, as the product's (not the
+        # template's own: a float32 template's are float32 sums, 1e-5 off).
+        n, sL, sLL = np.repeat(T.sum(2)[:, :, None], R.shape[1], axis=2)
+        T3 = T.transpose(1, 2, 0)  # (K, M, 3)
+        for k in np.flatnonzero(~whole.all(axis=1)):
+            part = np.flatnonzero(~whole[k])
+            ok = ~miss[k, part] if all_fL else fL[k] & ~miss[k, part]
+            n[k, part], sL[k, part], sLL[k, part] = (ok.astype(float) @ T3[k]).T
+        if all_fL:
+            # The whole rows' sums are those taken above (each row's sum is its own).
+            rows = np.nonzero(~whole)
+            sR = np.where(whole, sR, 0.0)
+            sR[rows] = Rz[rows].sum(1)
+        else:
+            sR = Rz.sum(2)
+        sRR, sLR = np.einsum("knm,knm->kn", Rz, Rz), np.matmul(Rz, Lz[:, :, None])[..., 0]
     with np.errstate(invalid="ignore", divide="ignore"):
         cov = sLR - sL * sR / n
         vL = sLL - sL * sL / n

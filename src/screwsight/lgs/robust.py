@@ -718,14 +718,19 @@ def _fit_edge_profiles(edges: list[EdgeLine], params: RobustParams, g: np.ndarra
     return _fit_edge_lines(edges, params, pts, g0, srow, step)
 
 
-def _grid_points(base: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    """``base + offset`` (broadcast, float64 arithmetic) cast to float32, for sampling.
+def _grid_points(base: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``base + offset`` (broadcast, float64 arithmetic) cast to float32, for sampling: the ``u`` and ``v``
+    maps (float32 arrays of the broadcast shape less its last axis) that :func:`sample_image` samples at.
 
-    The float32 values :func:`sample_image` would cast the float64 sum to
-    (a contiguous sum, then the cast: faster than a casting, broadcast ufunc
-    output).
+    ``base``, ``offset``: (..., 2) points and offsets, px. Each coordinate's
+    sum on its own has the values of the (..., 2) sum (the same elementwise
+    float64 additions, then the cast), 5-7x faster: numpy's broadcast loop
+    over a last axis of 2 takes about 7 ns per value (0.44 ms for a partner
+    grid of 32 000 points, 0.06 ms as two planes), and the two contiguous
+    maps are what ``cv2.remap`` reads fastest.
     """
-    return (base + offset).astype(np.float32)
+    return ((base[..., 0] + offset[..., 0]).astype(np.float32),
+            (base[..., 1] + offset[..., 1]).astype(np.float32))
 
 
 def _padded(gid: np.ndarray, G: int, *vals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -1497,8 +1502,9 @@ def find_partner_edges(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_ra
 
 
 def _partner_grid(edge: EdgeLine, offset_range_px: tuple[float, float], params: RobustParams):
-    """Offsets ``r`` (px, along ``edge.n``), positions ``s`` (px, along ``edge.d``) and their points
-    (len(s), len(r), 2), float32, where :func:`_partner_seeds` samples; None when too few."""
+    """Offsets ``r`` (px, along ``edge.n``), positions ``s`` (px, along ``edge.d``) and the maps ``(u, v)`` of
+    their points (each (len(s), len(r)), float32: :func:`_grid_points`), where :func:`_partner_seeds` samples;
+    None when too few."""
     lo, hi = offset_range_px
     step_r = 1.0
     r = np.arange(np.floor(lo), np.ceil(hi) + 1e-9, step_r)
@@ -1789,17 +1795,17 @@ class PartnerPairs:
         params = self.params
         fresh = [it for it in self.items if it["sides"] is None and it["reach"] <= now]
         grids = [(it, _partner_grid(it["e"], it["rng"], params)) for it in fresh]
-        pts = [g[2].reshape(-1, 2) for _, g in grids if g is not None]
-        if pts:
-            cuts = np.cumsum([len(q) for q in pts])[:-1]
-            allp = np.concatenate(pts)
+        maps = [g[2] for _, g in grids if g is not None]
+        if maps:
+            cuts = np.cumsum([u.size for u, _ in maps])[:-1]
+            allp = tuple(np.concatenate([m[i].reshape(-1) for m in maps]) for i in (0, 1))
             GX, GY = np.split(sample_image(self.gx, allp), cuts), np.split(sample_image(self.gy, allp), cuts)
         k = 0
         for it, g in grids:
             seeds = []
             if g is not None:
                 r, s_, P = g
-                sampled = (r, s_, GX[k].reshape(P.shape[:2]), GY[k].reshape(P.shape[:2]))
+                sampled = (r, s_, GX[k].reshape(P[0].shape), GY[k].reshape(P[0].shape))
                 seeds = _partner_seeds(it["e"], self.gx, self.gy, it["rng"], params, sampled)
                 k += 1
             it["sides"] = _partner_sides(seeds)

@@ -122,3 +122,36 @@ def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
     e = member_errors(res.member, member, T, horizontal=True)
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003, e
     assert 3 * n_near <= len(calls), (n_near, len(calls))
+
+
+@pytest.mark.slow
+def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
+    """Seed 0, case B, run 4 (the slowest run of Table 1: 15 bands matched),
+    in a fresh process: after one locate
+    (:func:`screwsight.lgs.locate.keep_freed_memory`) the next one of the
+    same pair finds the memory of its temporary arrays already mapped: under
+    100 pages fault in. With glibc's defaults the larger temporaries (the
+    stereo searches' 0.1-6 MB) come from fresh mmaps or a heap trimmed after
+    each free: about 1100 pages of 4 kB faulted in (zero-filled by the
+    kernel) per locate of this pair."""
+    import subprocess
+    import sys
+
+    from screwsight.lgs.locate import keep_freed_memory
+
+    if not keep_freed_memory():
+        pytest.skip("not glibc: the allocator is left as it is")
+    left, right, rig, T, *_ = capture_run("B", 4, seed=0)
+    np.savez(tmp_path / "b4.npz", left=left, right=right, T=T)
+    code = (
+        "import resource, sys, numpy as np\n"
+        "from screwsight.lgs import locate_member\n"
+        "from screwsight.sim.camera import bumblebee2_rig\n"
+        f"f = np.load({str(tmp_path / 'b4.npz')!r})\n"
+        "args = (f['left'], f['right'], bumblebee2_rig(), f['T'])\n"
+        "locate_member(*args, horizontal=True)\n"
+        "n = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+        "ok = locate_member(*args, horizontal=True).ok\n"
+        "print(ok, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - n)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "True" and int(out[1]) < 100, out

@@ -415,10 +415,10 @@ def test_coarse_band_search_is_the_section_by_section_search():
             sc = np.arange(a0, a1 + 1e-9, p.coarse_along_px)
             Pc = (cp + sc[:, None, None] * cd + r[None, :, None] * cn).reshape(-1, 2)
             Lc = sample_image(left, Pc)
-            z = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None], ds1[:, None])))
+            z = _zncc_rows(Lc, sample_image(right, _shifted((Pc[None, :, 0], Pc[None, :, 1]), ds1[:, None])))
             k = int(np.nanargmax(z))
             ds2 = ds[(ds >= ds1[k] - 1) & (ds <= ds1[k] + 1)]
-            z2 = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None], ds2[:, None])))
+            z2 = _zncc_rows(Lc, sample_image(right, _shifted((Pc[None, :, 0], Pc[None, :, 1]), ds2[:, None])))
             k2 = int(np.nanargmax(z2))
             sec_d.append(ds2[k2])
             sec_z.append(z2[k2])

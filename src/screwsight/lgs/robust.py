@@ -551,7 +551,7 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
         CD = np.array([c[1] for c in cand])
         CN = np.array([c[2] for c in cand])
         s_all = np.concatenate(prof_s)
-        allP = _grid_points((CP[cid] + s_all[:, None] * CD[cid])[:, None, :], r_[None, :, None] * CN[cid][:, None, :])
+        allP = _grid_points(CP[cid], CD[cid], CN[cid], s_all, r_)
         Gx, Gy = sample_image(gx, allP), sample_image(gy, allP)
         Gu = Gx * CN[cid, :1] + Gy * CN[cid, 1:]  # along the unsigned normal, (rows, len(r_))
         # Polarity: the sign of the strongest normal gradient within 2 px
@@ -670,7 +670,7 @@ def refine_edges(edges: list[EdgeLine], gx: np.ndarray, gy: np.ndarray, params: 
     cid = np.repeat(np.arange(G), [len(s_) for s_ in prof_s])
     s_all = np.concatenate(prof_s)
     EP, ED, EN = (np.array([getattr(e, k) for e in edges]) for k in ("p", "d", "n"))
-    P = _grid_points((EP[cid] + s_all[:, None] * ED[cid])[:, None, :], r[None, :, None] * EN[cid][:, None, :])
+    P = _grid_points(EP[cid], ED[cid], EN[cid], s_all, r)
     g = sample_image(gx, P) * EN[cid, :1] + sample_image(gy, P) * EN[cid, 1:]
     return _fit_edge_profiles(edges, params, g, cid, s_all, r, step)
 
@@ -718,19 +718,21 @@ def _fit_edge_profiles(edges: list[EdgeLine], params: RobustParams, g: np.ndarra
     return _fit_edge_lines(edges, params, pts, g0, srow, step)
 
 
-def _grid_points(base: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``base + offset`` (broadcast, float64 arithmetic) cast to float32, for sampling: the ``u`` and ``v``
-    maps (float32 arrays of the broadcast shape less its last axis) that :func:`sample_image` samples at.
+def _grid_points(p: np.ndarray, d: np.ndarray, n: np.ndarray, s: np.ndarray,
+                 r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The points ``p + s d + r n`` of a grid (rows along, columns across), for sampling: their ``u`` and ``v``
+    maps, float32 arrays of shape (len(s), len(r)) that :func:`sample_image` samples at.
 
-    ``base``, ``offset``: (..., 2) points and offsets, px. Each coordinate's
-    sum on its own has the values of the (..., 2) sum (the same elementwise
-    float64 additions, then the cast), 5-7x faster: numpy's broadcast loop
-    over a last axis of 2 takes about 7 ns per value (0.44 ms for a partner
-    grid of 32 000 points, 0.06 ms as two planes), and the two contiguous
-    maps are what ``cv2.remap`` reads fastest.
+    ``p``, ``d``, ``n``: (2,) for one line, or (len(s), 2) per row, px;
+    ``s`` (len(s),), ``r`` (len(r),) px. Computed in float64, ``(p + s d) +
+    r n`` as written, then cast: each coordinate on its own has the values
+    of the same sum of (..., 2) arrays, 5-7x faster (numpy's broadcast loop
+    over a last axis of 2 takes about 7 ns per value: 0.44 ms for a partner
+    grid of 32 000 points, 0.06 ms as two planes), and two contiguous maps
+    are what ``cv2.remap`` reads fastest.
     """
-    return ((base[..., 0] + offset[..., 0]).astype(np.float32),
-            (base[..., 1] + offset[..., 1]).astype(np.float32))
+    return tuple(((p[..., k] + s * d[..., k])[:, None] + r[None, :] * np.asarray(n[..., k])[..., None])
+                 .astype(np.float32) for k in (0, 1))
 
 
 def _padded(gid: np.ndarray, G: int, *vals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -1044,23 +1046,37 @@ def _zncc_rows(L: np.ndarray, R: np.ndarray) -> np.ndarray:
     return _zncc_batch(np.asarray(L)[None], np.asarray(R, float)[None])[0]
 
 
-def _shifted(P: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Points ``P`` (..., 2) moved by ``-d`` along u (``d`` broadcasts against ``P[..., 0]``): their ``u`` and
-    ``v``, each a float32 array of the broadcast shape, the maps :func:`sample_image` samples at.
+def _shifted(P: tuple[np.ndarray, np.ndarray], d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``P`` (their ``u`` and ``v``: float64 arrays of one shape, :func:`_band_points`) moved by ``-d``
+    along u (``d`` broadcasts against them): their ``u`` and ``v``, each a float32 array of the broadcast shape,
+    the maps :func:`sample_image` samples at.
 
-    The values of ``P - [d, 0]`` computed in float64 and cast to float32.
+    The values of ``u - d`` and ``v`` computed in float64 and cast to float32.
     """
     # float64 arithmetic, rounded once into float32 (the float64 loop casts
     # each result as it stores it: the same values as a float64 array cast
     # afterwards). Two contiguous maps rather than one interleaved: the
     # casting stores and cv2.remap's reads are 15-25 % faster, the samples
     # the same.
-    shape = np.broadcast_shapes(P.shape[:-1], np.shape(d))
+    Pu, Pv = P
+    shape = np.broadcast_shapes(Pu.shape, np.shape(d))
     u = np.empty(shape, np.float32)
-    np.subtract(P[..., 0], d, out=u, casting="unsafe")
+    np.subtract(Pu, d, out=u, casting="unsafe")
     v = np.empty(shape, np.float32)
-    v[...] = P[..., 1].astype(np.float32)
+    v[...] = Pv.astype(np.float32)
     return u, v
+
+
+def _band_points(centre_p: np.ndarray, centre_d: np.ndarray, cn: np.ndarray, s: np.ndarray,
+                 r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The points ``centre_p + s centre_d + r cn`` of a band, ``s`` (...,) along it and ``r`` (n_r,) across:
+    their ``u`` and ``v``, float64 arrays of shape (..., n_r).
+
+    Each coordinate on its own, in the order written: the values of the same
+    sum of (..., 2) arrays, several times faster (numpy's broadcast loop over
+    a last axis of 2: :func:`_grid_points`).
+    """
+    return tuple(centre_p[k] + s[..., None] * centre_d[k] + r * cn[k] for k in (0, 1))
 
 
 def _zncc_template(L: np.ndarray) -> tuple:
@@ -1256,30 +1272,31 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
             # disparity at its ends gives the same sample and leaves the
             # first best first).
             SC = np.stack(sub)
-            Pc = (centre_p + SC[:, :, None, None] * centre_d + r[None, None, :, None] * cn).reshape(len(idx), -1, 2)
+            Pc = tuple(c.reshape(len(idx), -1) for c in _band_points(centre_p, centre_d, cn, SC, r))
             Lc = sample_image(left, Pc)
             tmpl = _zncc_template(Lc)
-            z1 = _zncc_batch(Lc, sample_image(right, _shifted(Pc[:, None], ds1[None, :, None])), tmpl)
+            Pc1 = (Pc[0][:, None], Pc[1][:, None])
+            z1 = _zncc_batch(Lc, sample_image(right, _shifted(Pc1, ds1[None, :, None])), tmpl)
             fin1 = np.isfinite(z1).any(axis=1)
             k1 = np.argmax(np.where(np.isnan(z1), -np.inf, z1), axis=1)
             rows = np.arange(len(idx))
             if step == 1:
                 return np.where(fin1, ds1[k1], np.nan), np.where(fin1, z1[rows, k1], np.nan)
             ds2 = np.clip(ds1[k1][:, None] + np.arange(1 - step, step)[None, :], ds[0], ds[-1])
-            z2 = _zncc_batch(Lc, sample_image(right, _shifted(Pc[:, None], ds2[:, :, None])), tmpl)
+            z2 = _zncc_batch(Lc, sample_image(right, _shifted(Pc1, ds2[:, :, None])), tmpl)
             k2 = np.argmax(np.where(np.isnan(z2), -np.inf, z2), axis=1)
             hit = fin1 & np.isfinite(z2).any(axis=1)
             return np.where(hit, ds2[rows, k2], np.nan), np.where(hit, z2[rows, k2], np.nan)
         out_d, out_z = [], []
         for sc in sub:
-            Pc = (centre_p + sc[:, None, None] * centre_d + r[None, :, None] * cn).reshape(-1, 2)
-            Lc = sample_image(left, Pc)
-            z = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None, :, :], ds1[:, None])))
+            Pc = tuple(c.reshape(1, -1) for c in _band_points(centre_p, centre_d, cn, sc, r))
+            Lc = sample_image(left, Pc)[0]
+            z = _zncc_rows(Lc, sample_image(right, _shifted(Pc, ds1[:, None])))
             dsk = ds1
             if np.any(np.isfinite(z)) and step > 1:
                 k = int(np.nanargmax(z))
                 dsk = ds[(ds >= ds1[k] - step + 1) & (ds <= ds1[k] + step - 1)]
-                z = _zncc_rows(Lc, sample_image(right, _shifted(Pc[None, :, :], dsk[:, None])))
+                z = _zncc_rows(Lc, sample_image(right, _shifted(Pc, dsk[:, None])))
             if np.any(np.isfinite(z)):
                 k = int(np.nanargmax(z))
                 out_d.append(float(dsk[k]))
@@ -1350,8 +1367,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     if give_up is not None and give_up(ends, pred + dk[-1] + reach_px):
         return given_up
     S = starts[:, None] + sf[None, :]  # (K, n_s)
-    P = centre_p + S[:, :, None, None] * centre_d + r[None, None, :, None] * cn  # (K, n_s, n_r, 2)
-    P = P.reshape(nchunk, -1, 2)
+    P = tuple(c.reshape(nchunk, -1) for c in _band_points(centre_p, centre_d, cn, S, r))  # u, v (K, n_s * n_r)
     Lf = sample_image(left, P).astype(float)  # (K, M)
     # Screw heads protrude below the face (and are its strongest texture):
     # leave the interior's outlying grey levels (heads, their recesses,
@@ -1381,10 +1397,10 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
             Lf = np.where(out, np.nan, Lf)
     # Integer disparity per chunk (the member's depth varies along it): ZNCC
     # over the whole range on every 2nd sample.
-    Psub, Lsub = P[:, ::2], Lf[:, ::2]
+    Psub, Lsub = (P[0][:, None, ::2], P[1][:, None, ::2]), Lf[:, ::2]
     d_int = np.full(nchunk, np.nan)
     shifts = pred[:, None] + dk[None, :]  # (K, nd)
-    Qs = _shifted(Psub[:, None, :, :], shifts[:, :, None])
+    Qs = _shifted(Psub, shifts[:, :, None])
     Rk = sample_image(right, Qs)
     Zk = _zncc_batch(Lsub, Rk)
     Zn = np.where(np.isnan(Zk), -np.inf, Zk)  # nanmax / nanargmax of each row
@@ -1512,7 +1528,7 @@ def _partner_grid(edge: EdgeLine, offset_range_px: tuple[float, float], params: 
     s = np.arange(edge.s0, edge.s1 + 1e-9, params.seed_step_px)
     if len(r) < 3 or len(s) < 10:
         return None
-    return r, s, _grid_points((edge.p + s[:, None] * edge.d)[:, None, :], r[None, :, None] * edge.n)
+    return r, s, _grid_points(edge.p, edge.d, edge.n, s, r)
 
 
 def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_px: tuple[float, float],

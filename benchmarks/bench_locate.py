@@ -17,10 +17,10 @@ the median of three locates per method and pair after a warm-up, the methods
 alternating, and reports the distribution: median, p90, max, how many runs
 exceed 50 ms, and the slowest runs by name (CPU time, one OpenCV thread).
 
-Figures (18 Dec 2026, two runs, ``docs/lgs.md`` "Speed"): ours 28.5-29.4 ms CPU median over the six
-pairs, the slowest 45.7-46.3 ms (pair 3, where nothing is found; 54-57 ms before this round), the paper's
-method 95.9-99.5 ms; over Table 1's seed-0 runs median 28-31, p90 49, max 136-142 ms (B 4), 5 of 55 over
-50 ms.
+Figures (21 Dec 2026, two runs, ``docs/lgs.md`` "Speed"): ours 20.5-22.8 ms CPU median over the six
+pairs, the slowest 30.7 ms (pair 3, where nothing is found; 50.8 ms for pair 5 in a load spike that took the
+paper's method to 126 ms on it), the paper's method 77.6-81.8 ms; over Table 1's seed-0 runs median 25-27,
+p90 44-46, max 104-111 ms (B 4), 4-5 of 55 over 50 ms.
 """
 
 from __future__ import annotations

@@ -65,7 +65,7 @@ def keep_freed_memory() -> bool:
     fresh ``mmap`` (until a free raises the threshold) and returns a freed
     heap top over its trim threshold to the system, so the pages of each new
     array fault in (zero-filled by the kernel) again: on the 2-core VM of
-    18-21 Dec 2026 that was 15-25 % of a locate's CPU time (Table 1 seed 0,
+    21 Dec 2026 that was 15-25 % of a locate's CPU time (Table 1 seed 0,
     B 4 104-110 -> 90-97 ms, pair 3 41-43 -> 34 ms, the same computations).
     With arrays up to ``HEAP_ARRAY_MAX_BYTES`` from the heap and up to
     ``HEAP_KEEP_BYTES`` of it kept, the process holds on to its largest heap

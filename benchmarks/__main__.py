@@ -21,6 +21,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 
 def main(argv: list[str]) -> int:
+    from screwsight.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the `screwsight` command runs (screwsight.runtime)
     here = Path(__file__).parent
     names = sorted(m.name for m in pkgutil.iter_modules([str(here)]) if m.name.startswith("bench_"))
     if argv:

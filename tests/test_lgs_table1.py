@@ -127,8 +127,8 @@ def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
 @pytest.mark.slow
 def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
     """Seed 0, case B, run 4 (the slowest run of Table 1: 15 bands matched),
-    in a fresh process: after one locate
-    (:func:`screwsight.lgs.locate.keep_freed_memory`) the next one of the
+    in a fresh process that calls :func:`screwsight.runtime.keep_freed_memory`
+    (as the ``screwsight`` command does): after one locate the next one of the
     same pair finds the memory of its temporary arrays already mapped: under
     100 pages fault in. With glibc's defaults the larger temporaries (the
     stereo searches' 0.1-6 MB) come from fresh mmaps or a heap trimmed after
@@ -137,7 +137,7 @@ def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
     import subprocess
     import sys
 
-    from screwsight.lgs.locate import keep_freed_memory
+    from screwsight.runtime import keep_freed_memory
 
     if not keep_freed_memory():
         pytest.skip("not glibc: the allocator is left as it is")
@@ -146,6 +146,8 @@ def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
     code = (
         "import resource, sys, numpy as np\n"
         "from screwsight.lgs import locate_member\n"
+        "from screwsight.runtime import keep_freed_memory\n"
+        "keep_freed_memory()\n"
         "from screwsight.sim.camera import bumblebee2_rig\n"
         f"f = np.load({str(tmp_path / 'b4.npz')!r})\n"
         "args = (f['left'], f['right'], bumblebee2_rig(), f['T'])\n"

@@ -67,6 +67,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    from .runtime import keep_freed_memory
+
+    keep_freed_memory()  # the command's own process: see screwsight.runtime
     try:
         return int(args.func(args) or EXIT_OK)
     except ScrewsightError as exc:

@@ -220,7 +220,7 @@ def test_image_size_differs_from_calibration(written, tmp_path):
     cv2.imwrite(str(path / "left" / "000001.png"), np.zeros((60, 80, 3), np.uint8))
     with pytest.raises(ImageError) as exc:
         Recording(path)[1].load_left()
-    assert str(exc.value) == f"{path}/left/000001.png: 80x60, calibration says 64x48"
+    assert str(exc.value) == f"{path}/left/000001.png: is 80x60, expected 64x48 (the calibration's size)"
 
 
 def test_not_8bit_or_odd_channels(written, tmp_path):
@@ -250,10 +250,15 @@ def _with_line(written, tmp_path, lineno: int, edit) -> Path:
 
 
 def _error(path: Path) -> str:
+    """The strict reader's one-line error; the default reader skips that line and says the same."""
     with pytest.raises(RecordingError) as exc:
-        Recording(path)
+        Recording(path, skip_bad_frames=False)
     msg = str(exc.value)
     assert "\n" not in msg
+    if (path / "frames.jsonl").exists() and not msg.startswith(f"{path}/ground_truth.json"):
+        lenient = Recording(path)
+        assert [s[2] for s in lenient.skipped_frames] == [msg]
+        assert f"{msg}; frame skipped" in lenient.warnings
     return msg
 
 
@@ -270,7 +275,14 @@ def test_line_not_an_object(written, tmp_path):
 @pytest.mark.parametrize("key", REQUIRED_KEYS)
 def test_missing_key(written, tmp_path, key):
     path = _with_line(written, tmp_path, 4, lambda o: {k: v for k, v in o.items() if k != key})
-    assert _error(path) == f"{path}/frames.jsonl line 4: missing key '{key}'"
+    # B4: the message names the frame when the line has a valid index (all but a missing index).
+    frame = "" if key == "index" else " (frame 3)"
+    assert _error(path) == f"{path}/frames.jsonl line 4{frame}: missing key '{key}'"
+
+
+def test_null_value_named_once(written, tmp_path):
+    path = _with_line(written, tmp_path, 2, lambda o: {**o, "stamp": None})
+    assert _error(path) == f"{path}/frames.jsonl line 2 (frame 1): stamp is null, expected a finite number"
 
 
 @pytest.mark.parametrize(
@@ -338,7 +350,7 @@ def test_reflection_rejected(written, tmp_path):
 
 def test_duplicate_index(written, tmp_path):
     path = _with_line(written, tmp_path, 4, lambda o: {**o, "index": 1})
-    assert _error(path) == f"{path}/frames.jsonl line 4: index 1 duplicates line 2"
+    assert _error(path) == f"{path}/frames.jsonl line 4 (frame 1): index 1 duplicates line 2"
 
 
 def test_cli_catches_recording_errors_as_screwsight_errors():
@@ -490,8 +502,8 @@ def test_writer_rejects_bad_frames(tmp_path):
 def test_lenient_reader_skips_bad_lines_and_strict_raises(written, tmp_path):
     rec = _with_line(written, tmp_path, 2, lambda d: {k: v for k, v in d.items() if k != "T_base_camera"})
     with pytest.raises(RecordingError, match="line 2.*missing key 'T_base_camera'"):
-        Recording(rec)
-    r = Recording(rec, skip_bad_frames=True)
+        Recording(rec, skip_bad_frames=False)
+    r = Recording(rec)  # lenient is the default
     strict = Recording(written[0])
     assert len(r.frames) == len(strict.frames) - 1
     assert [s[:2] for s in r.skipped_frames] == [(2, strict.frames[1].index)]
@@ -544,3 +556,79 @@ def test_run_skips_poseless_and_corrupt_pass_frames(tmp_path):
     assert res["evaluation"]["map"]["precision"] == 1.0
     # the screws seen in the frames left still map (the one at -0.11 m is seen by >= 2 good frames too)
     assert res["evaluation"]["map"]["matched"] == len(truth)
+
+
+def _bad_pose(o):
+    T = np.array(o["T_base_camera"])
+    T[0, 0] = 2.0
+    return {**o, "T_base_camera": T.tolist()}
+
+
+def _edit_lines(written, tmp_path, edits: dict, roles: bool = True) -> Path:
+    """Copy the recording, drop the roles unless ``roles``, and replace line k by ``edits[k](obj)``."""
+    path = copy_rec(written[0], tmp_path / "R")
+    jl = path / "frames.jsonl"
+    out = []
+    for k, line in enumerate(jl.read_text().splitlines(), start=1):
+        o = json.loads(line)
+        if not roles:
+            o.pop("role", None)
+        new = edits[k](o) if k in edits else o
+        out.append(new if isinstance(new, str) else json.dumps(new))
+    jl.write_text("\n".join(out) + "\n")
+    return path
+
+
+def test_default_reader_skips_not_json_and_duplicate_lines(written, tmp_path):
+    """B1: a line that is not JSON or repeats an index mid-file is skipped and listed, not fatal."""
+    path = _edit_lines(written, tmp_path, {2: lambda o: "{oops", 3: "[1]".format, 4: lambda o: {**o, "index": 0}})
+    rec = Recording(path)
+    assert [f.index for f in rec] == [0, 4]
+    assert [(line, idx) for line, idx, _ in rec.skipped_frames] == [(2, None), (3, None), (4, 0)]
+    reasons = [r for _, _, r in rec.skipped_frames]
+    assert reasons[0].startswith(f"{path}/frames.jsonl line 2: not JSON")
+    assert reasons[2] == f"{path}/frames.jsonl line 4 (frame 0): index 0 duplicates line 1"
+    assert rec.skipped_json()[0] == {"index": None, "line": 2, "reason": reasons[0]}
+    assert rec.summary(read_first_image=False)["skipped"] == rec.skipped_json()
+    assert rec.teach.index == 0 and [f.index for f in rec.passes] == [4]
+
+
+def test_truncated_last_line_is_listed_as_skipped(written, tmp_path):
+    """B4: the truncated last line is a skipped line too, so result files list it."""
+    path = copy_rec(written[0], tmp_path / "R")
+    jl = path / "frames.jsonl"
+    jl.write_bytes(jl.read_bytes()[:-20])
+    rec = Recording(path)
+    assert len(rec) == N - 1
+    assert [(line, idx) for line, idx, _ in rec.skipped_frames] == [(N, None)]
+    assert "last line is truncated" in rec.skipped_frames[0][2]
+
+
+def test_no_roles_skipped_frame_0_leaves_no_teach_frame(written, tmp_path):
+    """B2: without roles frame 0 is the teach frame; when its line is skipped, frame 1 does not take its place."""
+    path = _edit_lines(written, tmp_path, {1: _bad_pose}, roles=False)
+    rec = Recording(path)
+    assert rec.teach is None and [f.index for f in rec.passes] == [1, 2, 3, 4]
+    assert rec.teach_problem.startswith("frame 0 skipped: T_base_camera: rotation not orthonormal")
+    with pytest.raises(RecordingError) as exc:
+        rec.require_teach()
+    assert str(exc.value).startswith(f"{path}/frames.jsonl: no teach frame (frame 0 skipped: T_base_camera: ")
+    with pytest.raises(RecordingError, match=r"frame 0 \(line 1\) was skipped: .*T_base_camera"):
+        rec.by_index(0)
+    # A bad line further on leaves frame 0 the teach frame.
+    rec2 = Recording(_edit_lines(written, tmp_path / "b", {3: _bad_pose}, roles=False))
+    assert rec2.teach.index == 0 and rec2.teach_problem is None
+
+
+def test_skipped_teach_frame_with_roles_is_named(written, tmp_path):
+    rec = Recording(_edit_lines(written, tmp_path, {1: _bad_pose}))
+    assert rec.teach is None and rec.teach_problem.startswith("frame 0 skipped: T_base_camera")
+    assert len(rec.passes) == N - 1
+
+
+def test_no_teach_frame_reasons(written, tmp_path):
+    RecordingWriter(tmp_path / "E", tiny_rig()).close()
+    with pytest.raises(RecordingError, match=rf"^{tmp_path}/E/frames.jsonl: no teach frame \(frames.jsonl has no frames\)$"):
+        Recording(tmp_path / "E").require_teach()
+    rec = Recording(_edit_lines(written, tmp_path, {1: lambda o: {**o, "role": "pass"}}))
+    assert rec.teach_problem == "frames.jsonl has no frame with role 'teach'"

@@ -27,11 +27,18 @@ Choices written down here because the spec leaves them open:
   warning. A last line without newline that *does* parse is a complete frame.
 - Frames are kept in file order; indices must be unique integers >= 0 and a
   decrease is only a warning.
-- Roles: when no frame has a role, frame 0 is the teach frame and the rest
-  are the pass. When some frames have roles, the first ``teach`` frame is the
-  teach frame (``None`` if there is none: a pass-only recording), the
-  ``pass`` frames are the pass, and frames without a role are neither (a
-  warning says so).
+- A line that cannot be used (not JSON, not an object, a missing or bad key,
+  a pose that is not rigid, a duplicate index) is skipped by default: it is
+  listed in :attr:`Recording.skipped_frames` with a warning, and the other
+  frames are read ("a frame that cannot be used is skipped and reported").
+  ``skip_bad_frames=False`` raises instead (a caller checking a recording it
+  wrote). A truncated last line is listed there too.
+- Roles: when no frame has a role, frame 0 (the first line) is the teach
+  frame and the rest are the pass; if that line was skipped there is no
+  teach frame (the pass does not move up by one). When some frames have
+  roles, the first ``teach`` frame is the teach frame (``None`` if there is
+  none: a pass-only recording), the ``pass`` frames are the pass, and frames
+  without a role are neither (a warning says so).
 - Unknown keys of a frame line are kept in :attr:`Frame.extra` and written
   back by :meth:`Frame.to_dict`.
 - Images are returned in RGB channel order (OpenCV decodes BGR; converted).
@@ -121,6 +128,8 @@ class Frame:
     # Where and against what the images are read; set by Recording / RecordingWriter.
     _root: Path | None = field(default=None, repr=False)
     _cameras: tuple[PinholeCamera, PinholeCamera] | None = field(default=None, repr=False)
+    # 1-based line of frames.jsonl it was read from (None when not read from a file).
+    _line: int | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.T_base_camera = np.asarray(self.T_base_camera, dtype=float)
@@ -212,7 +221,7 @@ def read_image(path: str | os.PathLike[str], size: tuple[int, int] | None = None
         img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     h, w = img.shape[:2]
     if size is not None and (w, h) != tuple(size):
-        raise ImageError(f"{path}: {w}x{h}, calibration says {size[0]}x{size[1]}")
+        raise ImageError(f"{path}: is {w}x{h}, expected {size[0]}x{size[1]} (the calibration's size)")
     return img
 
 
@@ -254,6 +263,15 @@ def _type_name(v: Any) -> str:
     )
 
 
+def _describe(v: Any) -> str:
+    """``v`` for a message: its type and value (``a string 'x'``), or just ``null``."""
+    return "null" if v is None else f"{_type_name(v)} {v!r}"
+
+
+def _valid_index(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -262,21 +280,24 @@ def _parse_frame_line(d: Any, where: str) -> Frame:
     """Validate one decoded line; ``where`` is ``"FILE line N"``."""
     if not isinstance(d, dict):
         raise RecordingError(f"{where}: expected a JSON object, got {_type_name(d)}")
+    if "index" in d:
+        index = d["index"]
+        if not _valid_index(index):
+            raise RecordingError(f"{where}: index is {_describe(index)}, expected an integer >= 0")
+        # Every later message names the frame too.
+        where = f"{where} (frame {index})"
     for key in REQUIRED_KEYS:
         if key not in d:
             raise RecordingError(f"{where}: missing key '{key}'")
     index = d["index"]
-    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
-        raise RecordingError(f"{where}: index is {_type_name(index)} {index!r}, expected an integer >= 0")
-    where = f"{where} (frame {index})"
     stamp = d["stamp"]
     if not _is_number(stamp):
-        raise RecordingError(f"{where}: stamp is {_type_name(stamp)} {stamp!r}, expected a finite number")
+        raise RecordingError(f"{where}: stamp is {_describe(stamp)}, expected a finite number")
     paths = []
     for key in ("left", "right"):
         p = d[key]
         if not isinstance(p, str) or not p:
-            raise RecordingError(f"{where}: {key} is {_type_name(p)} {p!r}, expected a relative image path")
+            raise RecordingError(f"{where}: {key} is {_describe(p)}, expected a relative image path")
         pp = PurePosixPath(p)
         if pp.is_absolute() or ".." in pp.parts:
             raise RecordingError(f"{where}: {key} path {p!r} must be relative to the recording, without '..'")
@@ -304,17 +325,38 @@ def _parse_frame_line(d: Any, where: str) -> Frame:
     return Frame(int(index), float(stamp), paths[0], paths[1], T_arr, role, joints, extra)
 
 
-def _read_frames(jsonl: Path, skipped: list[tuple[int, int | None, str]] | None = None
-                 ) -> tuple[list[Frame], list[str]]:
-    """Parse frames.jsonl; returns the frames and the warnings.
+#: One line of frames.jsonl left out: (1-based line, frame index or None, reason).
+Skipped = tuple[int, "int | None", str]
 
-    With ``skipped`` (a list), a JSON object line that fails validation (no
-    pose, bad pose, ...) is appended to it as ``(line, index or None, reason)``
-    instead of raising; lines that are not JSON objects still raise.
+
+def _read_frames(jsonl: Path, strict: bool = False
+                 ) -> tuple[list[Frame], list[str], list[Skipped], dict[int, str | None]]:
+    """Parse frames.jsonl.
+
+    Parameters
+    ----------
+    jsonl : Path
+    strict : bool
+        Raise :class:`RecordingError` for the first line that cannot be used
+        instead of skipping it.
+
+    Returns
+    -------
+    frames : list of Frame
+    warnings : list of str
+        One per skipped line, and other problems that did not stop reading.
+    skipped : list of (int, int or None, str)
+        ``(line, index, reason)`` of each line left out (index ``None`` when
+        the line has no valid one), the truncated last line included.
+    skipped_roles : dict
+        Line number -> the ``role`` a skipped line gives (``None`` if none),
+        so that a skipped teach frame is not mistaken for a missing one.
     """
     data = read_bytes(jsonl, RecordingError)
     warnings: list[str] = []
     frames: list[Frame] = []
+    skipped: list[Skipped] = []
+    skipped_roles: dict[int, str | None] = {}
     seen: dict[int, int] = {}
     lines = data.split(b"\n")
     # After the last newline: b"" for a complete file, else a possibly truncated line.
@@ -323,35 +365,38 @@ def _read_frames(jsonl: Path, skipped: list[tuple[int, int | None, str]] | None 
         if not raw.strip():
             continue
         where = f"{jsonl} line {n}"
+        d: Any = None
         try:
-            d = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            if n - 1 == last_unterminated:
-                warnings.append(
-                    f"{where}: last line is truncated (no newline, not JSON: recorder cut off?); "
-                    f"ignored, {len(frames)} frames read"
-                )
-                break
-            msg = exc.msg if isinstance(exc, json.JSONDecodeError) else "not UTF-8"
-            raise RecordingError(f"{where}: not JSON ({msg})") from None
-        if skipped is not None and isinstance(d, dict):
             try:
-                frame = _parse_frame_line(d, where)
-            except RecordingError as exc:
-                idx = d.get("index")
-                ok_idx = isinstance(idx, int) and not isinstance(idx, bool) and idx >= 0
-                skipped.append((n, idx if ok_idx else None, str(exc)))
-                warnings.append(f"{exc}; frame skipped")
-                continue
-        else:
+                d = json.loads(raw.decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                if n - 1 == last_unterminated:
+                    reason = (f"{where}: last line is truncated (no newline, not JSON: recorder cut off?); "
+                              f"ignored, {len(frames)} frames read")
+                    warnings.append(reason)
+                    skipped.append((n, None, reason))
+                    skipped_roles[n] = None
+                    break
+                msg = exc.msg if isinstance(exc, json.JSONDecodeError) else "not UTF-8"
+                raise RecordingError(f"{where}: not JSON ({msg})") from None
             frame = _parse_frame_line(d, where)
-        if frame.index in seen:
-            raise RecordingError(f"{where}: index {frame.index} duplicates line {seen[frame.index]}")
+            if frame.index in seen:
+                raise RecordingError(f"{where} (frame {frame.index}): index {frame.index} duplicates "
+                                     f"line {seen[frame.index]}")
+        except RecordingError as exc:
+            if strict:
+                raise
+            idx = d.get("index") if isinstance(d, dict) else None
+            skipped.append((n, idx if _valid_index(idx) else None, str(exc)))
+            skipped_roles[n] = d.get("role") if isinstance(d, dict) else None
+            warnings.append(f"{exc}; frame skipped")
+            continue
         if frames and frame.index < frames[-1].index:
             warnings.append(f"{where}: index {frame.index} after {frames[-1].index}; frames kept in file order")
         seen[frame.index] = n
+        frame._line = n
         frames.append(frame)
-    return frames, warnings
+    return frames, warnings, skipped, skipped_roles
 
 
 # ---------------------------------------------------------------- reader
@@ -365,11 +410,11 @@ class Recording:
     path : str or PathLike
         The recording folder.
     skip_bad_frames : bool
-        Default False: a frames.jsonl line that fails validation (missing key,
-        pose not rigid, ...) raises :class:`RecordingError`. True (what
-        ``screwsight run`` uses): such a line is left out, listed in
-        :attr:`skipped_frames` and :attr:`warnings`, and reading goes on.
-        A line that is not JSON, or a duplicate index, still raises.
+        Default True (what every command uses): a frames.jsonl line that
+        cannot be used (not JSON, not an object, missing or bad key, pose not
+        rigid, duplicate index) is left out, listed in :attr:`skipped_frames`
+        and :attr:`warnings`, and reading goes on. False: such a line raises
+        :class:`RecordingError` (for a caller checking what it wrote).
 
     Attributes
     ----------
@@ -383,8 +428,9 @@ class Recording:
     warnings : list of str
         Problems that did not stop reading (truncated last line, ...).
     skipped_frames : list of (int, int or None, str)
-        With ``skip_bad_frames``: ``(line, index, reason)`` of each line left
-        out (1-based line number; index None when the line has no valid one).
+        ``(line, index, reason)`` of each line left out (1-based line number;
+        index None when the line has no valid one), a truncated last line
+        included.
 
     Raises
     ------
@@ -393,7 +439,7 @@ class Recording:
         truth; one line naming the file (and line, frame or field).
     """
 
-    def __init__(self, path: str | os.PathLike[str], skip_bad_frames: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike[str], skip_bad_frames: bool = True) -> None:
         from .camera.calibfile import load_stereo
 
         self.path = Path(path)
@@ -405,9 +451,8 @@ class Recording:
             if not (self.path / name).is_file():
                 raise RecordingError(f"{self.path / name}: no such file (every recording has it)")
         self.rig: StereoRig = load_stereo(self.path / LEFT_CALIB_FILE, self.path / RIGHT_CALIB_FILE)
-        self.skipped_frames: list[tuple[int, int | None, str]] = []
-        self.frames, self.warnings = _read_frames(self.path / FRAMES_FILE,
-                                                  self.skipped_frames if skip_bad_frames else None)
+        self.frames, self.warnings, self.skipped_frames, self._skipped_roles = _read_frames(
+            self.path / FRAMES_FILE, strict=not skip_bad_frames)
         cams = (self.rig.left, self.rig.right)
         for f in self.frames:
             f._root, f._cameras = self.path, cams
@@ -416,14 +461,27 @@ class Recording:
         self._assign_roles()
 
     def _assign_roles(self) -> None:
+        # Why there is no teach frame (None while there is one); see teach_problem.
+        self._teach_problem: str | None = None
         if not self.frames:
             self.warnings.append(f"{self.path / FRAMES_FILE}: no frames")
-        if not any(f.role is not None for f in self.frames):
-            self._teach = self.frames[0] if self.frames else None
-            self._passes = self.frames[1:]
+        if not any(f.role is not None for f in self.frames) and not any(self._skipped_roles.values()):
+            first_skip = self.skipped_frames[0] if self.skipped_frames else None  # in line order
+            if self.frames and (first_skip is None or first_skip[0] > (self.frames[0]._line or 0)):
+                self._teach, self._passes = self.frames[0], self.frames[1:]
+            else:
+                # Frame 0 is the teach frame: if its line was skipped, the next frame is a pass
+                # frame still, not a teach frame taken from somewhere else along the pass.
+                self._teach, self._passes = None, list(self.frames)
+                self._teach_problem = ("frames.jsonl has no frames" if first_skip is None
+                                       else self._skipped_text(first_skip))
             return
         teach = [f for f in self.frames if f.role == "teach"]
         self._teach = teach[0] if teach else None
+        if self._teach is None:
+            lost = [s for s in self.skipped_frames if self._skipped_roles.get(s[0]) == "teach"]
+            self._teach_problem = (self._skipped_text(lost[0]) if lost
+                                   else "frames.jsonl has no frame with role 'teach'")
         if len(teach) > 1:
             self.warnings.append(
                 f"{self.path / FRAMES_FILE}: {len(teach)} teach frames ({', '.join(str(f.index) for f in teach)}); "
@@ -466,12 +524,48 @@ class Recording:
         for f in self.frames:
             if f.index == index:
                 return f
+        for line, idx, reason in self.skipped_frames:
+            if idx == index:
+                raise RecordingError(f"{self.path / FRAMES_FILE}: frame {index} (line {line}) was skipped: {reason}")
         raise RecordingError(f"{self.path / FRAMES_FILE}: no frame with index {index}")
+
+    def _skipped_text(self, s: Skipped) -> str:
+        """``frame 0 skipped: REASON``, the reason without its ``FILE line N (frame I):`` prefix."""
+        line, idx, reason = s
+        prefix = f"{self.path / FRAMES_FILE} line {line}"
+        if reason.startswith(prefix):
+            reason = reason[len(prefix):]
+            if idx is not None:
+                reason = reason.removeprefix(f" (frame {idx})")
+            reason = reason.removeprefix(": ")
+        return f"{f'line {line}' if idx is None else f'frame {idx}'} skipped: {reason}"
+
+    def skipped_json(self) -> list[dict[str, Any]]:
+        """:attr:`skipped_frames` as result-file entries ``{"index", "line", "reason"}``."""
+        return [{"index": idx, "line": line, "reason": reason} for line, idx, reason in self.skipped_frames]
 
     # -- roles
     @property
     def teach(self) -> Frame | None:
         """The teach frame (see the module docstring for the rule); ``None`` if there is none."""
+        return self._teach
+
+    @property
+    def teach_problem(self) -> str | None:
+        """Why there is no teach frame (``"frame 0 skipped: REASON"``, ...); ``None`` when there is one."""
+        return self._teach_problem
+
+    def require_teach(self) -> Frame:
+        """The teach frame.
+
+        Raises
+        ------
+        RecordingError
+            There is none (a recording without a usable teach frame is bad
+            input); the message names frames.jsonl and says why.
+        """
+        if self._teach is None:
+            raise RecordingError(f"{self.path / FRAMES_FILE}: no teach frame ({self._teach_problem})")
         return self._teach
 
     @property
@@ -550,6 +644,7 @@ class Recording:
                 "members": len(gt.members),
                 "scene": {k: v for k, v in gt.scene.items() if isinstance(v, (str, int, float, bool)) or v is None},
             },
+            "skipped": self.skipped_json(),
             "warnings": list(self.warnings),
         }
 
@@ -616,7 +711,7 @@ class RecordingWriter:
             raise RecordingError(f"{self.path}: exists and is not a folder")
         if self.path.is_dir() and any(self.path.iterdir()):
             if not overwrite:
-                raise RecordingError(f"{self.path}: folder is not empty (use overwrite to replace the recording)")
+                raise RecordingError(f"{self.path}: folder is not empty (use --overwrite to replace the recording)")
             for name in (FRAMES_FILE, LEFT_CALIB_FILE, RIGHT_CALIB_FILE, GROUND_TRUTH_FILE):
                 (self.path / name).unlink(missing_ok=True)
             for name in ("left", "right"):

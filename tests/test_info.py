@@ -71,18 +71,27 @@ def test_info_json(rec, capsys):
     assert s["warnings"] == []
 
 
-def test_info_broken_recording_one_line_exit_2(rec, tmp_path, capsys):
+def test_info_lists_skipped_lines(rec, tmp_path, capsys):
+    """B1: a bad frames.jsonl line is skipped and listed (text and JSON), one warning each; not exit 2."""
     bad = shutil.copytree(rec, tmp_path / "R")
     lines = (bad / "frames.jsonl").read_text().splitlines()
     obj = json.loads(lines[2])
     obj["T_base_camera"][3] = [0, 0, 0, 2]
     lines[2] = json.dumps(obj)
+    lines[4] = "{not json"
     (bad / "frames.jsonl").write_text("\n".join(lines) + "\n")
-    assert main(["info", str(bad)]) == 2
+    assert main(["info", str(bad)]) == 0
     out, err = capsys.readouterr()
-    assert out == ""
-    assert err.count("\n") == 1
-    assert err.startswith(f"screwsight info: error: {bad}/frames.jsonl line 3 (frame 2): T_base_camera: last row")
+    reason = f"{bad}/frames.jsonl line 3 (frame 2): T_base_camera: last row"
+    assert err.count("\n") == 2
+    assert err.startswith(f"screwsight info: warning: {reason}") and "; frame skipped" in err
+    assert "frames       4 (teach: frame 0, pass: 3)" in out
+    skipped = [o for o in out.splitlines() if o.startswith("skipped")]
+    assert len(skipped) == 2 and skipped[0].startswith(f"skipped      {reason}")
+    assert skipped[1].startswith(f"skipped      {bad}/frames.jsonl line 5: not JSON")
+    assert main(["info", str(bad), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert [(k["line"], k["index"]) for k in s["skipped"]] == [(3, 2), (5, None)]
 
 
 def test_info_missing_recording(tmp_path, capsys):

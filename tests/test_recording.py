@@ -466,8 +466,10 @@ def test_orphan_images_of_an_unlisted_frame_are_ignored(written, tmp_path):
 def test_writer_refuses_non_empty_folder_unless_overwrite(written, tmp_path):
     path = copy_rec(written[0], tmp_path / "R")
     (path / "notes.txt").write_text("keep me")
-    with pytest.raises(RecordingError, match=rf"^{path}: folder is not empty"):
+    with pytest.raises(RecordingError) as exc:
         RecordingWriter(path, tiny_rig())
+    # B4: the hint names the flag of `simulate` and `import-bag`.
+    assert str(exc.value) == f"{path}: folder is not empty (use --overwrite to replace the recording)"
     (l, r), T = images(1, rgb=False, seed=5)[0], poses(1)[0]
     with RecordingWriter(path, tiny_rig(), overwrite=True) as w:
         w.write(l, r, T, stamp=0.0)

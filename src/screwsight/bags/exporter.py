@@ -19,7 +19,9 @@ topic                               type                                content
 
 With ``compressed=True`` the images go as lossless PNG ``sensor_msgs/CompressedImage``
 on ``.../image_raw/compressed`` instead. Message log times are the frames'
-stamps. The bag is written under a temporary name beside ``out`` and renamed
+stamps. A frame that cannot be used (its frames.jsonl line, or one of its
+images) is left out of the bag and reported (:attr:`ExportReport.skipped`, a
+warning each); the export goes on. The bag is written under a temporary name beside ``out`` and renamed
 when complete, so ``out`` is never a half-written bag.
 """
 
@@ -35,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import RecordingError
+from ..errors import ImageError, RecordingError
 from ..fileio import read_json
 from ..transforms import invert_transform, look_at_rotation, make_transform
 from ._common import ROLE_TOPIC, BagError, s_to_ns
@@ -63,12 +65,27 @@ DEFAULT_HEAD_DIAMETER_M = 0.008
 
 @dataclass
 class ExportReport:
-    """What :func:`export_bag` wrote."""
+    """What :func:`export_bag` wrote.
+
+    Attributes
+    ----------
+    out : str
+    frames : int
+        Frames written.
+    topics : dict
+        Topic -> messages written.
+    warnings : list of str
+        One line each, a skipped frame's included.
+    skipped : list of dict
+        ``{"index", "line", "reason"}`` (``line`` for a frames.jsonl line left
+        out, as in a run's result) of each frame not exported.
+    """
 
     out: str
     frames: int = 0
     topics: dict[str, int] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    skipped: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _approach_from_screw(s: dict[str, Any], x_hint: np.ndarray, where: str) -> tuple[np.ndarray, bool]:
@@ -308,11 +325,14 @@ def export_bag(
     res = _load_result(result)
     report = ExportReport(out=str(out))
     report.warnings += list(recording.warnings)
+    report.skipped += recording.skipped_json()
+    # Errors in the result name its file (or "result" for a dict).
+    where = "result" if result is None or isinstance(result, dict) else str(result)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmpdir = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
         bagdir = tmpdir / (out.stem if out.suffix == ".mcap" else out.name)
-        _write(recording, res, bagdir, report, base_frame, left_frame, right_frame, namespace.rstrip("/"),
+        _write(recording, res, where, bagdir, report, base_frame, left_frame, right_frame, namespace.rstrip("/"),
                compressed, distro, progress)
         src = bagdir / f"{bagdir.name}.mcap" if out.suffix == ".mcap" else bagdir
         if overwrite and out.exists():
@@ -336,7 +356,7 @@ def _load_result(result: str | os.PathLike[str] | dict[str, Any] | None) -> dict
     return data
 
 
-def _write(recording: Any, res: dict[str, Any] | None, bagdir: Path, report: ExportReport, base_frame: str,
+def _write(recording: Any, res: dict[str, Any] | None, where: str, bagdir: Path, report: ExportReport, base_frame: str,
            left_frame: str, right_frame: str, ns: str, compressed: bool, distro: str,
            progress: Callable[[int, int], None] | None) -> None:
     rig = recording.rig
@@ -363,7 +383,7 @@ def _write(recording: Any, res: dict[str, Any] | None, bagdir: Path, report: Exp
             latched=True)
         if res is not None:
             hdr = header(ts, t0, base_frame)
-            poses, n_default = approach_poses(res)
+            poses, n_default = approach_poses(res, where)
             if n_default:
                 report.warnings.append(
                     f"{n_default} screw(s) have no approach pose in the result: written at the screw's "
@@ -373,7 +393,7 @@ def _write(recording: Any, res: dict[str, Any] | None, bagdir: Path, report: Exp
             put("/screwsight/approach_poses", POSE_ARRAY, t0, PA(header=hdr, poses=[pose_msg(ts, T) for T in poses]),
                 latched=True)
             MA = ts.types["visualization_msgs/msg/MarkerArray"]
-            put("/screwsight/markers", MARKER_ARRAY, t0, MA(markers=result_markers(ts, hdr, res)), latched=True)
+            put("/screwsight/markers", MARKER_ARRAY, t0, MA(markers=result_markers(ts, hdr, res, where)), latched=True)
         if recording.ground_truth is not None:
             MA = ts.types["visualization_msgs/msg/MarkerArray"]
             put(GT_TOPIC, MARKER_ARRAY, t0,
@@ -384,6 +404,16 @@ def _write(recording: Any, res: dict[str, Any] | None, bagdir: Path, report: Exp
             t = s_to_ns(f.stamp)
             if t < 0:
                 raise BagError(f"{recording.path}: frame {f.index} has a negative stamp {f.stamp!r}; ROS times are >= 0")
+            # Both images first: a frame with an unusable image is left out whole (no TF
+            # or camera_info without its images), reported, and the export goes on.
+            try:
+                imgs = (f.load_left(), f.load_right())
+            except ImageError as exc:
+                report.skipped.append({"index": f.index, "reason": str(exc)})
+                report.warnings.append(f"frame {f.index} skipped: {exc}")
+                if progress:
+                    progress(n + 1, len(frames))
+                continue
             put("/tf", TF, t, tf_message(ts, [transform_stamped(ts, t, base_frame, left_frame, f.T_base_camera)]))
             if f.role is not None:
                 put(ROLE_TOPIC, "std_msgs/msg/String", t, String(data=f.role))
@@ -393,8 +423,8 @@ def _write(recording: Any, res: dict[str, Any] | None, bagdir: Path, report: Exp
                     JS(header=header(ts, t, ""), name=[f"joint_{k + 1}" for k in range(len(q))], position=q,
                        velocity=np.zeros(0), effort=np.zeros(0)))
             for side, cam, frame_id, img in (
-                ("left", rig.left, left_frame, f.load_left()),
-                ("right", rig.right, right_frame, f.load_right()),
+                ("left", rig.left, left_frame, imgs[0]),
+                ("right", rig.right, right_frame, imgs[1]),
             ):
                 hdr = header(ts, t, frame_id)
                 put(topics[f"{side}_info"], INFO, t, camera_info_msg(ts, hdr, cam))
@@ -403,4 +433,6 @@ def _write(recording: Any, res: dict[str, Any] | None, bagdir: Path, report: Exp
             report.frames += 1
             if progress:
                 progress(n + 1, len(frames))
+        if not report.frames:
+            raise RecordingError(f"{recording.path}: no frame with usable images to export")
     report.topics = counts

@@ -3,7 +3,8 @@
 Images, camera_info and TF for RViz / Foxglove, and with ``--result`` the
 screws' approach poses (PoseArray) and markers of the member and the screws
 (:func:`screwsight.bags.export_bag`). Written under a temporary name and
-renamed, so OUT is never half-written.
+renamed, so OUT is never half-written. A frame that cannot be used (its
+frames.jsonl line or an image) is left out with a warning; the export goes on.
 """
 
 from __future__ import annotations
@@ -50,5 +51,6 @@ def run(args: argparse.Namespace) -> int:
     for line in report.warnings:
         print(f"screwsight export-bag: warning: {line}", file=sys.stderr)
     topics = ", ".join(f"{t} ({n})" for t, n in sorted(report.topics.items()))
-    print(f"wrote {report.frames} frames to {args.out}: {topics}")
+    skipped = f" ({len(report.skipped)} skipped)" if report.skipped else ""
+    print(f"wrote {report.frames} frames{skipped} to {args.out}: {topics}")
     return 0

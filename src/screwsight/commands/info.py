@@ -7,8 +7,11 @@ prints the same as one JSON object (:meth:`Recording.summary`). ``--check``
 also reads every image and reports, one line each, the frames whose images
 cannot be used (exit code 2 if there are any).
 
-Warnings about the recording (e.g. a truncated last line of frames.jsonl) go
-to stderr; bad input is one line on stderr and exit code 2.
+Lines of frames.jsonl that cannot be used (not JSON, a missing key, a pose
+that is not rigid, a duplicate index, a truncated last line) are listed under
+``skipped`` (and a ``skipped`` row each in the text); the summary is of the
+other frames. Warnings about the recording go to stderr; bad input is one line
+on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -56,6 +59,8 @@ def format_summary(s: dict[str, Any]) -> str:
             f"{cam['distortion_model']} [{D}]",
         ))
     rows.append(("rectified", f"f {cal['f_rect_px']:.2f} px, baseline {cal['baseline_mm']:.2f} mm"))
+    for sk in s.get("skipped", []):
+        rows.append(("skipped", sk["reason"]))  # the reason names the file, line and frame
     rows.append(("camera path", f"{s['path_length_m']:.3f} m"))
     st = s["stamps"]
     if st["first"] is not None:

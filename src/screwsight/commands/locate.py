@@ -3,7 +3,9 @@
 Writes the result file of ``docs/recording.md`` (``--json``) and an overlay
 like the paper's Fig. 3 (``--overlay``); prints a short summary, with the
 errors against the ground truth when the recording has one. Exit code 3
-when no member is found (the reason on stderr and in the JSON).
+when no member is found (the reason on stderr and in the JSON). Lines of
+frames.jsonl that cannot be used are skipped (a warning each, ``skipped`` in
+the JSON); no usable teach frame is bad input (exit code 2).
 """
 
 from __future__ import annotations
@@ -38,13 +40,12 @@ def run(args: argparse.Namespace) -> int:
     from ..recording import Recording
 
     rec = Recording(args.recording)
-    for w in getattr(rec, "warnings", []):
+    for w in rec.warnings:
         print(f"screwsight locate: warning: {w}", file=sys.stderr)
     res = locate_in_recording(rec, args.frame, method=args.method, horizontal=args.horizontal)
-    frame = rec.by_index(res.frame) if res.frame is not None else rec.teach
+    frame = rec.by_index(res.frame)
     out = res.to_json()
-    if res.frame is None:
-        out["frame"] = int(frame.index)
+    out["skipped"] = rec.skipped_json()
     lines = [f"frame {out['frame']}: {res.method}{' (horizontal)' if res.horizontal else ''}: {res.status}"
              f"  ({res.timings_ms.get('total', 0.0):.0f} ms)"]
     if res.ok:

@@ -4,7 +4,10 @@ Input is either a recording (the member is located on its teach frame, and the t
 pose anchors the pass) or a ``screwsight locate`` result file (``--member JSON``).
 Writes the plan as JSON (``--out FILE``) and CSV (the same name with ``.csv``), both
 atomically. Exit 3, with the distance on stderr and a ``status`` in the JSON, when the
-member is out of the arm's reach or no member was found; nothing is planned then.
+member is out of the arm's reach or no member was found; nothing is planned then. Lines
+of the recording's frames.jsonl that cannot be used are skipped (a warning each on
+stderr, ``skipped`` in the JSON); a recording without a usable teach frame is bad input
+(exit 2).
 """
 
 from __future__ import annotations
@@ -59,16 +62,18 @@ def run(args: argparse.Namespace) -> int:
         raise ScrewsightError("give either REC or --member JSON (exactly one)")
     json_path, csv_path = output_paths(args.out)
     T_start = q_start = None
+    skipped: list[dict] = []  # lines of the recording's frames.jsonl left out
     try:
         if args.member is not None:
             member = load_member_json(args.member)
             source = str(args.member)
         else:
-            member, T_start, q_start = _member_from_recording(args.rec)
+            member, T_start, q_start = _member_from_recording(args.rec, skipped)
             source = str(args.rec)
     except NoMemberError as exc:
         print(f"screwsight plan: {exc}", file=sys.stderr)
-        atomic_write_json(json_path, {"status": "not_found", "reason": str(exc), "source": str(args.rec or args.member)})
+        atomic_write_json(json_path, {"status": "not_found", "reason": str(exc), "source": str(args.rec or args.member),
+                                      "skipped": skipped})
         return EXIT_NOT_FOUND
 
     arm = PA10Arm(dof=args.dof)
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
             mplan = plan_pass_mobile(member, arm, tuple(args.lambda_range), offset_m=args.offset,
                                      images_per_m=args.images_per_m)
-            atomic_write_json(json_path, {"status": "ok", "source": source, **mplan.to_json()})
+            atomic_write_json(json_path, {"status": "ok", "source": source, **mplan.to_json(), "skipped": skipped})
             atomic_write_text(csv_path, _mobile_csv(mplan))
             print(mplan.summary())
             print(f"wrote {json_path} and {csv_path}")
@@ -99,10 +104,10 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(
             json_path,
             {"status": "out_of_reach", "reason": str(exc), "distance_m": exc.distance_m, "reach_m": exc.reach_m,
-             "member": member.to_json(), "source": source},
+             "member": member.to_json(), "source": source, "skipped": skipped},
         )
         return EXIT_NOT_FOUND
-    doc = {"status": "ok", "source": source, **plan.to_json()}
+    doc = {"status": "ok", "source": source, **plan.to_json(), "skipped": skipped}
     atomic_write_json(json_path, doc)
     atomic_write_text(csv_path, plan.to_csv())
     print(plan.summary())
@@ -110,8 +115,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _member_from_recording(rec_path: str) -> tuple[object, object, object]:
-    """Locate the member on the teach frame of ``rec_path``; also its pose and joints (or None)."""
+def _member_from_recording(rec_path: str, skipped: list[dict]) -> tuple[object, object, object]:
+    """Locate the member on the teach frame of ``rec_path``; also its pose and joints (or None).
+
+    The lines of frames.jsonl that were left out are appended to ``skipped``
+    (result-file entries) and printed as warnings.
+    """
     from ..errors import ScrewsightError
     from ..member import MemberEstimate, NoMemberError
 
@@ -122,13 +131,17 @@ def _member_from_recording(rec_path: str) -> tuple[object, object, object]:
         raise ScrewsightError(f"{rec_path}: planning from a recording needs the LGS locator ({exc}); "
                               "use --member JSON") from None
     rec = Recording(rec_path)
+    for w in rec.warnings:
+        print(f"screwsight plan: warning: {w}", file=sys.stderr)
+    skipped += rec.skipped_json()
+    teach = rec.require_teach()  # none usable: bad input, exit 2
     res = locate_in_recording(rec)
     if not res.ok or res.member is None:
         raise NoMemberError(f"{rec_path}: frame {res.frame}: no member located ({res.reason})")
-    joints = rec.teach.joints
+    joints = teach.joints
     # Joints recorded by another arm (not 7 values) cannot seed the PA-10's IK.
     q_start = None if joints is None or len(joints) != 7 else joints
-    return MemberEstimate.from_any(res.member), rec.teach.T_base_camera, q_start
+    return MemberEstimate.from_any(res.member), teach.T_base_camera, q_start
 
 
 def _mobile_csv(mplan) -> str:

@@ -5,8 +5,10 @@ Writes the result file of ``docs/recording.md`` (``--json``, atomically),
 overlays like the paper's Fig. 9 (``--overlay-dir``), and, when the recording
 has ground truth, prints and saves the evaluation (``evaluation`` in the
 JSON). A pass frame that cannot be used is skipped and listed under
-``skipped``; the run goes on. No teach frame, or no member found on it: exit
-code 3 with the reason on stderr and in the JSON.
+``skipped``; the run goes on. No usable teach frame (none in the recording,
+or its line skipped) is bad input: exit code 2, one line naming frames.jsonl.
+No member found on the teach frame: exit code 3 with the reason on stderr and
+in the JSON.
 """
 
 from __future__ import annotations
@@ -64,12 +66,10 @@ def run(args: argparse.Namespace) -> int:
     from ..screws.strip import strip_polygon_px
 
     t_start = time.perf_counter()
-    # Lenient: a frame line without a usable pose is skipped and listed, the run goes on (issue 6).
-    rec = Recording(args.recording, skip_bad_frames=True)
-    for w in getattr(rec, "warnings", []):
+    # A frame line that cannot be used is skipped and listed, the run goes on (issue 6).
+    rec = Recording(args.recording)
+    for w in rec.warnings:
         print(f"screwsight run: warning: {w}", file=sys.stderr)
-    if rec.teach is None:
-        return _not_found(args, f"{rec.path}: no teach frame (frames.jsonl has no frame with role 'teach')")
     if args.member:
         from ..member import NoMemberError, load_member_json
 
@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         loc_info = {"source": str(args.member)}
         loc_frame = None
     else:
+        # No usable teach frame raises RecordingError: bad input, exit 2.
         loc = locate_in_recording(rec, method=args.locate_method, horizontal=not args.not_level)
         if not loc.ok or loc.member is None:
             return _not_found(args, f"no member on the teach frame {rec.teach.index}: {loc.reason}",
@@ -107,8 +108,7 @@ def run(args: argparse.Namespace) -> int:
                     "detect_ms": round(fd.seconds * 1e3, 3)} for fd in res.frames],
         "screws": [s.to_dict() for s in res.screws],
         "coverage": res.coverage_json(),
-        "skipped": [{"index": idx, "line": line, "reason": reason} for line, idx, reason in rec.skipped_frames]
-                   + res.skipped,
+        "skipped": rec.skipped_json() + res.skipped,
     }
     secs = res.detect_seconds
     out["timings"] = {"detect_ms_median": float(np.median(secs) * 1e3) if secs.size else None,
@@ -122,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
                        for c in out["coverage"])
              + (f", {len(out['skipped'])} frames skipped" if out["skipped"] else "")]
     for s in out["skipped"]:
-        lines.append(f"  skipped frame {s['index']}: {s['reason']}")
+        what = f"line {s['line']}" if s["index"] is None else f"frame {s['index']}"
+        lines.append(f"  skipped {what}: {s['reason']}")
     gt = rec.ground_truth
     ev = None
     if gt is not None and gt.screws:

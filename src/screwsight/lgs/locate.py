@@ -795,14 +795,11 @@ def locate_in_recording(rec, frame_index: int | None = None, **kw: Any) -> Locat
     Raises
     ------
     RecordingError
-        No such frame.
+        No such frame, or (``frame_index`` None) no usable teach frame: bad
+        input, the message names frames.jsonl and says why.
     """
-    from ..errors import RecordingError
-
     if frame_index is None:
-        frame = rec.teach
-        if frame is None:
-            raise RecordingError(f"{rec.path}: no teach frame (the recording has no frames)")
+        frame = rec.require_teach()
     else:
         frame = rec.by_index(int(frame_index))
     res = locate_member(frame.load_left(), frame.load_right(), rec.rig, frame.T_base_camera, **kw)

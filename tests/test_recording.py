@@ -552,7 +552,7 @@ def test_run_skips_poseless_and_corrupt_pass_frames(tmp_path):
     skipped = {s["index"]: s["reason"] for s in res["skipped"]}
     assert set(skipped) == {poseless["index"], corrupt["index"]}
     assert "T_base_camera" in skipped[poseless["index"]]
-    assert "left image unreadable" in skipped[corrupt["index"]]
+    assert skipped[corrupt["index"]].startswith(f"left image: {rec / corrupt['left']}: corrupt PNG")
     n_pass = len(lines) - 1
     assert len(res["frames"]) == n_pass - 2
     assert res["evaluation"]["map"]["precision"] == 1.0

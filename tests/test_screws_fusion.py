@@ -127,7 +127,9 @@ def test_run_command_writes_result_and_skips_bad_frame(tmp_path, rig, truth, fra
     assert len(list((tmp_path / "ov").glob("*.png"))) == 3
 
 
-def test_run_without_teach_frame_exits_3(tmp_path, rig, frames):
+def test_run_without_teach_frame_is_bad_input(tmp_path, rig, frames, capsys):
+    """B3: no teach frame is bad input (exit 2, naming frames.jsonl) as for locate and plan; with --member a
+    pass-only recording runs."""
     from screwsight.cli import main
     from screwsight.recording import RecordingWriter
 
@@ -136,9 +138,32 @@ def test_run_without_teach_frame_exits_3(tmp_path, rig, frames):
         for k, f in enumerate(frames[:2]):
             w.write(f.load_left(), f.load_right(), f.T_base_camera, stamp=float(k), role="pass")
     out = tmp_path / "out.json"
-    assert main(["run", str(rec), "--json", str(out)]) == 3
-    d = json.loads(out.read_text())
-    assert d["status"] == "not_found" and "teach" in d["reason"]
+    assert main(["run", str(rec), "--json", str(out)]) == 2
+    assert capsys.readouterr().err == (f"screwsight run: error: {rec}/frames.jsonl: no teach frame "
+                                       "(frames.jsonl has no frame with role 'teach')\n")
+    assert not out.exists()
+    member = tmp_path / "member.json"
+    member.write_text(json.dumps({"member": {"point": MEMBER.point.tolist(), "direction": [1, 0, 0], "width": 0.025}}))
+    assert main(["run", str(rec), "--member", str(member), "--json", str(out)]) == 0
+    assert len(json.loads(out.read_text())["frames"]) == 2
+
+
+def test_saturated_frame_is_skipped_and_not_covered(rig, frames):
+    """B3: an all-white pass frame is listed in ``skipped`` and left out of the coverage; a frame with a
+    saturated half is still used."""
+    from screwsight.screws.mapping import MAX_SATURATED_FRAC
+
+    white = _Frame(3, frames[3].T_base_camera, np.full_like(frames[3].load_left(), 255), frames[3].load_right())
+    half = frames[4].load_left().copy()
+    half[: half.shape[0] // 2] = 255
+    glare = _Frame(4, frames[4].T_base_camera, half, frames[4].load_right())
+    res = map_pass(frames[:3] + [white, glare] + frames[5:], rig, MEMBER)
+    assert [s["index"] for s in res.skipped] == [3]
+    assert res.skipped[0]["reason"].startswith("left image saturated (100 % of the pixels >= 250")
+    assert 3 not in res.poses and 4 in res.poses and len(res.frames) == len(frames) - 1
+    without = map_pass(frames[:3] + frames[4:], rig, MEMBER, look_back=False)
+    assert res.coverage_m == without.coverage_m
+    assert 0.5 < MAX_SATURATED_FRAC < 1.0
 
 
 @pytest.mark.parametrize("dz", [-0.007, 0.004])

@@ -49,6 +49,18 @@ DEPTH_RANGE_M = (0.25, 4.0)
 MAX_CLIPPED_FRAC = 0.95
 
 
+def clipped_fractions(gray: np.ndarray) -> tuple[float, float]:
+    """Fractions of saturated (>= 250) and of black (<= 5) pixels of an 8-bit grey image.
+
+    The check of a frame too over- or under-exposed to use, shared by the
+    locator (:data:`MAX_CLIPPED_FRAC`) and the pass's screw mapping.
+    """
+    import cv2
+
+    n = max(int(gray.size), 1)
+    return (cv2.countNonZero(cv2.inRange(gray, 250, 255)) / n, cv2.countNonZero(cv2.inRange(gray, 0, 5)) / n)
+
+
 @dataclass
 class LocateResult:
     """Outcome of one locate.
@@ -763,8 +775,7 @@ def locate_member(
     timings["rectify"] = (time.perf_counter() - t) * 1e3
     import cv2
 
-    n_clip = cv2.countNonZero(cv2.inRange(gl0, 250, 255)) + cv2.countNonZero(cv2.inRange(gl0, 0, 5))
-    clipped = n_clip / gl0.size
+    clipped = sum(clipped_fractions(gl0))
     if clipped > MAX_CLIPPED_FRAC or float(cv2.meanStdDev(gl0)[1][0, 0]) < 2.0:
         timings["total"] = (time.perf_counter() - t_all) * 1e3
         return _not_found(f"the left image is saturated or blank ({clipped * 100:.0f} % clipped pixels)",

@@ -3,8 +3,10 @@
 :func:`map_pass` is what ``screwsight run`` and the Fig. 6-8 experiments call.
 Frames are anything with ``index``, ``T_base_camera``, ``load_left()`` and
 ``load_right()`` (a :class:`screwsight.recording.Frame`, or a simulator
-capture wrapped the same way). A frame whose image cannot be read, or whose
-pose is missing or not finite, is skipped and listed; the pass goes on.
+capture wrapped the same way). A frame whose image cannot be read or is
+saturated (:data:`MAX_SATURATED_FRAC`), or whose pose is missing or not
+finite, is skipped and listed; the pass goes on, and the skipped frame does
+not count toward the pass's coverage.
 """
 
 from __future__ import annotations
@@ -16,12 +18,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ScrewsightError
+from ..lgs.locate import clipped_fractions
 from ..member import MemberEstimate
 from ..transforms import invert_transform, transform_points
 from .detect import METHODS, FrameDetections, ScrewDetector, backproject_to_plane, detect_paper, to_gray
 from .fusion import MappedScrew, ScrewTracker
 
-__all__ = ["PassResult", "map_pass", "evaluate_pass", "mappable", "pass_coverage", "views_of_points"]
+__all__ = ["PassResult", "map_pass", "evaluate_pass", "mappable", "pass_coverage", "views_of_points",
+           "MAX_SATURATED_FRAC"]
+
+#: Fraction of saturated (>= 250) left-image pixels from which a pass frame is skipped. The simulator's
+#: pass frames under every lighting preset have at most 2.6 % (the member's specular highlight), an
+#: over-exposed frame close to 100 %; 90 % keeps a wide margin on both sides (a glare frame with a dark
+#: corner is still skipped). Such a frame yields no candidates, so counting it would claim coverage
+#: where nothing was seen. (The locator's 95 % counts black pixels too.)
+MAX_SATURATED_FRAC = 0.90
 
 
 @dataclass
@@ -140,7 +151,12 @@ def map_pass(
         try:
             left = to_gray(f.load_left())
         except (ScrewsightError, OSError, ValueError) as exc:
-            res.skipped.append({"index": idx, "reason": f"left image unreadable: {exc}"})
+            res.skipped.append({"index": idx, "reason": f"left image: {exc}"})
+            continue
+        saturated = clipped_fractions(left)[0]
+        if saturated >= MAX_SATURATED_FRAC:
+            res.skipped.append({"index": idx, "reason": f"left image saturated ({saturated * 100:.0f} % of the "
+                                                        f"pixels >= 250, limit {MAX_SATURATED_FRAC * 100:.0f} %)"})
             continue
         right = None
         if method == "paper":
@@ -150,7 +166,7 @@ def map_pass(
                 right = to_gray(f.load_right())
             except (ScrewsightError, OSError, ValueError) as exc:
                 # Still usable, without the stereo check.
-                res.skipped.append({"index": idx, "reason": f"right image unreadable, left used alone: {exc}",
+                res.skipped.append({"index": idx, "reason": f"right image: {exc}; left used alone",
                                     "used": True})
             pred = trk.predicted_points(rig.left, T) if use_prediction else None
             fd = det.detect(left, rig.left, T, m, right_gray=right, rig=rig, predicted_base=pred,

@@ -95,7 +95,8 @@ def test_plan_from_a_recording_with_bad_pass_lines(rf, tmp_path, capsys):
     assert main(["plan", str(rf), "--out", str(out)]) == EXIT_NOT_FOUND
     _skipped_lines(capsys.readouterr().err, 3)
     r = json.loads(out.read_text())
-    assert r["status"] == "not_found" and [s["line"] for s in r["skipped"]] == list(BAD_LINES)
+    # `skipped` of a plan lists waypoints; the recording's lines are `skipped_frames`.
+    assert r["status"] == "not_found" and [s["line"] for s in r["skipped_frames"]] == list(BAD_LINES)
 
 
 def test_export_bag_skips_bad_lines_and_a_truncated_png(rf, tmp_path, capsys):

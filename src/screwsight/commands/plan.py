@@ -6,8 +6,8 @@ Writes the plan as JSON (``--out FILE``) and CSV (the same name with ``.csv``), 
 atomically. Exit 3, with the distance on stderr and a ``status`` in the JSON, when the
 member is out of the arm's reach or no member was found; nothing is planned then. Lines
 of the recording's frames.jsonl that cannot be used are skipped (a warning each on
-stderr, ``skipped`` in the JSON); a recording without a usable teach frame is bad input
-(exit 2).
+stderr, ``skipped_frames`` in the JSON, as a run's ``skipped``: the plan's own ``skipped``
+lists waypoints); a recording without a usable teach frame is bad input (exit 2).
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     except NoMemberError as exc:
         print(f"screwsight plan: {exc}", file=sys.stderr)
         atomic_write_json(json_path, {"status": "not_found", "reason": str(exc), "source": str(args.rec or args.member),
-                                      "skipped": skipped})
+                                      "skipped_frames": skipped})
         return EXIT_NOT_FOUND
 
     arm = PA10Arm(dof=args.dof)
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
             mplan = plan_pass_mobile(member, arm, tuple(args.lambda_range), offset_m=args.offset,
                                      images_per_m=args.images_per_m)
-            atomic_write_json(json_path, {"status": "ok", "source": source, **mplan.to_json(), "skipped": skipped})
+            atomic_write_json(json_path, {"status": "ok", "source": source, **mplan.to_json(), "skipped_frames": skipped})
             atomic_write_text(csv_path, _mobile_csv(mplan))
             print(mplan.summary())
             print(f"wrote {json_path} and {csv_path}")
@@ -104,10 +104,10 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(
             json_path,
             {"status": "out_of_reach", "reason": str(exc), "distance_m": exc.distance_m, "reach_m": exc.reach_m,
-             "member": member.to_json(), "source": source, "skipped": skipped},
+             "member": member.to_json(), "source": source, "skipped_frames": skipped},
         )
         return EXIT_NOT_FOUND
-    doc = {"status": "ok", "source": source, **plan.to_json(), "skipped": skipped}
+    doc = {"status": "ok", "source": source, **plan.to_json(), "skipped_frames": skipped}
     atomic_write_json(json_path, doc)
     atomic_write_text(csv_path, plan.to_csv())
     print(plan.summary())

@@ -119,6 +119,15 @@ def test_pass_poses_look_straight_up_along_the_member(sim_scene):
         assert T[2, 3] == pytest.approx(m.start[2] - 0.3, abs=1e-12)
 
 
+@pytest.mark.parametrize("kw, what", [({"images_per_m": 0}, "images_per_m"), ({"images_per_m": float("nan")}, "images_per_m"),
+                                      ({"offset_m": float("inf")}, "offset_m"), ({"length_m": -1.0}, "pass length"),
+                                      ({"length_m": float("nan")}, "pass length")])
+def test_pass_poses_refuses_impossible_parameters_as_poses_errors(sim_scene, kw, what):
+    # A ScrewsightError (one line, exit 2 from the CLI), not a ValueError traceback.
+    with pytest.raises(PosesError, match=what):
+        pass_poses(sim_scene.ground_truth.member(5), **kw)
+
+
 def test_teach_pose_puts_the_member_near_the_image_centre(sim_scene):
     rig = bumblebee2_rig()
     T, mid = teach_pose(sim_scene, None)

@@ -16,6 +16,8 @@ from ..cli import EXIT_NOT_FOUND
 from ..errors import CalibrationError
 
 _GLOB_CHARS = re.compile(r"[*?\[]")
+#: Largest ``--square``, metres: past it the board would be metres wide (a unit mix-up: mm for m).
+SQUARE_MAX_M = 0.5
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--pattern", default="9x6", help="inner corners COLSxROWS (default 9x6: a 10x7-square board)")
-    p.add_argument("--square", type=float, default=0.025, help="square side in metres (default 0.025)")
+    p.add_argument("--square", type=float, default=0.025, help=f"square side in metres, in (0, {SQUARE_MAX_M:g}] (default 0.025)")
     p.add_argument("--left", nargs="+", required=True, metavar="GLOB", help="left images: a quoted glob or paths")
     p.add_argument("--right", nargs="+", required=True, metavar="GLOB", help="right images: a quoted glob or paths")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for left.yaml and right.yaml")
@@ -66,9 +68,11 @@ def run(args: argparse.Namespace) -> int:
     from ..camera.calibfile import save_stereo
     from ..camera.calibrate import NotEnoughViews, calibrate_stereo, parse_pattern
 
+    from ._args import check_number
+
     pattern = parse_pattern(args.pattern)
-    if not args.square > 0:
-        raise CalibrationError(f"--square {args.square!r}: must be a positive size in metres")
+    # A board's square is millimetres to a few centimetres; 0.5 m is already a wall-sized board.
+    check_number(args.square, "--square", gt=0.0, le=SQUARE_MAX_M, unit="m")
     left = expand_images(args.left, "--left")
     right = expand_images(args.right, "--right")
     if len(left) != len(right):

@@ -55,8 +55,14 @@ def run(args: argparse.Namespace) -> int:
     from ..member import NoMemberError, load_member_json
     from ..planning.trajectory import OutOfReachError, plan_pass
 
+    from ._args import check_number
+
     if (args.rec is None) == (args.member is None):
         raise ScrewsightError("give either REC or --member JSON (exactly one)")
+    # --offset and --images-per-m are checked by the planner (PlanningError, its ranges);
+    # a NaN end of --lambda-range would plan "everything the arm reaches" silently.
+    for end in args.lambda_range or ():
+        check_number(end, "--lambda-range", unit="m")
     json_path, csv_path = output_paths(args.out)
     T_start = q_start = None
     try:

@@ -15,7 +15,11 @@ import argparse
 import sys
 import time
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "HEAD_DIAMETER_MAX_M"]
+
+#: Largest ``--head-diameter``: a drywall screw's head is about 8 mm; past
+#: 50 mm it is no screw, and its template would outgrow the member's strip.
+HEAD_DIAMETER_MAX_M = 0.05
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="use this member instead of locating it: a `screwsight locate --json` result file "
                         "(or any JSON with a 'member' object: point, direction, width)")
     p.add_argument("--head-diameter", type=float, default=0.008, metavar="M",
-                   help="screw head diameter, metres (default 0.008)")
+                   help=f"screw head diameter, metres, in (0, {HEAD_DIAMETER_MAX_M:g}] (default 0.008)")
     p.add_argument("--json", metavar="OUT", help="write the result JSON here")
     p.add_argument("--overlay-dir", metavar="DIR", help="write one overlay PNG per pass frame here")
     p.set_defaults(func=run)
@@ -62,7 +66,10 @@ def run(args: argparse.Namespace) -> int:
     from ..screws.mapping import evaluate_pass, map_pass
     from ..screws.overlay import draw_detections
     from ..screws.strip import strip_polygon_px
+    from ._args import check_number
 
+    # Before anything is read: a head of 0 or less has no template (an IndexError deep in the detector).
+    check_number(args.head_diameter, "--head-diameter", gt=0.0, le=HEAD_DIAMETER_MAX_M, unit="m")
     t_start = time.perf_counter()
     # Lenient: a frame line without a usable pose is skipped and listed, the run goes on (issue 6).
     rec = Recording(args.recording, skip_bad_frames=True)

@@ -35,8 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--poses", help="JSON file of T_base_camera poses")
     g.add_argument("--teach-only", action="store_true", help="only the teach frame")
     g.add_argument("--pass-under", type=int, metavar="MEMBER_ID", help="teach at and pass under this member")
-    p.add_argument("--images-per-m", type=float, default=30.0, help="pass images per metre (default 30)")
-    p.add_argument("--offset", type=float, default=0.3, help="pass: camera below the member face, m (default 0.3)")
+    p.add_argument("--images-per-m", type=float, default=30.0, help="pass images per metre, in (0, 1000] (default 30)")
+    p.add_argument("--offset", type=float, default=0.3, help="pass: camera below the member face, m, in (0, 3) (default 0.3)")
     p.add_argument("--length", type=float, default=1.0, help="pass length, m, centred on the member (default 1.0)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording in --out")
     p.set_defaults(func=run)
@@ -46,15 +46,28 @@ def build_scene(args: argparse.Namespace):
     from ..sim.lighting import get_preset
     from ..sim.scene import generate_scene
 
-    get_preset(args.lighting)  # fail on a bad preset before the (slower) scene build
-    return generate_scene(args.scene, joist_spacing_m=args.spacing)
+    from ..sim.scene import parse_seed
+    from ._args import option_context
+
+    # The scene's own rules, named by the options that feed them.
+    with option_context("--scene"):
+        seed = parse_seed(args.scene)
+    with option_context("--lighting"):
+        get_preset(args.lighting)  # fail on a bad preset before the (slower) scene build
+    with option_context("--spacing"):
+        return generate_scene(seed, joist_spacing_m=args.spacing)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import ScrewsightError
     from ..sim.poses import load_poses, pass_poses, teach_pose
     from ..sim.record import simulate_recording
+    from ._args import check_number
 
+    if not (args.poses or args.teach_only):
+        check_number(args.images_per_m, "--images-per-m", gt=0.0, le=1000.0)
+        check_number(args.offset, "--offset", gt=0.0, lt=3.0, unit="m")
+        check_number(args.length, "--length", gt=0.0, unit="m")
     scene = build_scene(args)
     roles = joints = None
     if args.poses:
@@ -76,14 +89,11 @@ def run(args: argparse.Namespace) -> int:
         T_teach, mid = teach_pose(scene, None, member_id=member_id)
         poses = [T_teach]
         if not args.teach_only:
-            if not (0 < args.images_per_m <= 1000):
-                raise ScrewsightError(f"--images-per-m {args.images_per_m}: expected 0-1000")
-            if not (0 < args.offset < 3):
-                raise ScrewsightError(f"--offset {args.offset}: expected 0-3 m")
             member = scene.ground_truth.member(mid)
             length = min(args.length, member.length - 0.1)
             if not length > 0:
-                raise ScrewsightError(f"--length {args.length}: expected > 0 m")
+                raise ScrewsightError(f"member {mid} of scene {args.scene}: {member.length:.3f} m long, "
+                                      "too short for a pass (0.05 m margin at each end)")
             poses += pass_poses(member, images_per_m=args.images_per_m, offset_m=args.offset, length_m=length)
 
     def progress(done: int, total: int) -> None:

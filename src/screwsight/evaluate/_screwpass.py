@@ -20,7 +20,8 @@ import numpy as np
 
 from ..member import MemberEstimate
 
-__all__ = ["SimFrame", "PassSimulator", "Progress", "common_arguments", "sources_label"]
+__all__ = ["SimFrame", "PassSimulator", "Progress", "common_arguments", "parse_common", "parse_lightings",
+           "sources_label"]
 
 
 @dataclass
@@ -76,13 +77,47 @@ def sources_label(sources: Iterable[str]) -> str:
     return ", ".join(f"{h} ({n})" if len(heads) > 1 else h for h, n in sorted(heads.items()))
 
 
-def parse_list(text: str, kind=float) -> list:
-    out = []
-    for t in str(text).split(","):
-        t = t.strip()
-        if t:
-            out.append(t if (kind is str) else kind(t))
-    return out
+def parse_common(args, max_scenes: int | None = None, max_rates: int | None = None) -> tuple[list, list[float]]:
+    """The checked ``--scenes`` and ``--images-per-m`` lists of :func:`common_arguments`; checks ``--length``.
+
+    Everything is checked before the first scene is built, so a bad value
+    costs nothing and is named (``--images-per-m: 'abc' is not a number``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    max_scenes, max_rates : int, optional
+        How many scenes / rates the experiment uses (fig6 and fig8: one scene;
+        fig6: one rate); more is an error rather than silently ignored.
+
+    Returns
+    -------
+    scenes : list of "default" or int
+    rates : list of float
+
+    Raises
+    ------
+    screwsight.commands._args.OptionError
+    """
+    from ..commands._args import check_number, parse_numbers, parse_seeds
+
+    scenes = parse_seeds(args.scenes, "--scenes", max_items=max_scenes)
+    # The simulator's rule (``screwsight simulate --images-per-m``): up to 1000 images per metre.
+    rates = parse_numbers(args.images_per_m, "--images-per-m", max_items=max_rates, gt=0.0, le=1000.0)
+    check_number(args.length, "--length", gt=0.0, unit="m")
+    return scenes, rates
+
+
+def parse_lightings(text: str, option: str) -> list[str]:
+    """A comma-separated list of lighting presets, each checked (:func:`screwsight.sim.lighting.get_preset`)."""
+    from ..commands._args import parse_list
+    from ..sim.lighting import get_preset
+
+    def preset(name: str) -> str:
+        get_preset(name)
+        return name
+
+    return parse_list(text, option, preset, what="lighting preset")
 
 
 class PassSimulator:
@@ -101,7 +136,7 @@ class PassSimulator:
         from ..sim.world import World
 
         self.seed = seed
-        self.scene = generate_scene(seed if seed == "default" else int(seed))
+        self.scene = generate_scene(seed)  # checks the seed (a SceneError naming it)
         self.member_gt = self.scene.central_member()
         self.world = World(self.scene, lighting)
         self.rig = self.world.rig

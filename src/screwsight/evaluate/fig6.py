@@ -35,12 +35,12 @@ def run(args: argparse.Namespace) -> int:
 
     from ..fileio import atomic_write_bytes, atomic_write_text
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_list, run_methods, sources_label
+    from ._screwpass import PassSimulator, Progress, parse_common, parse_lightings, run_methods, sources_label
 
+    # One scene and one rate: the figure plots images of one pass.
+    (seed,), (rate,) = parse_common(args, max_scenes=1, max_rates=1)
+    lightings = parse_lightings(args.lightings, "--lightings")
     out = Path(args.out)
-    seed = parse_list(args.scenes, str)[0]
-    rate = parse_list(args.images_per_m, float)[0]
-    lightings = parse_list(args.lightings, str)
     rows, sources = [], set()
     sim0 = PassSimulator(seed, lightings[0])
     n = len(pass_poses(sim0.member_gt, rate, 0.3, length_m=args.length))

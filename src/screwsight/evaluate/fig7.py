@@ -40,12 +40,11 @@ def run(args: argparse.Namespace) -> int:
     from ..fileio import atomic_write_text
     from ..screws.mapping import evaluate_pass
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_list, run_methods
+    from ._screwpass import PassSimulator, Progress, parse_common, parse_lightings, run_methods
 
+    scenes, rates = parse_common(args)
+    lightings = parse_lightings(args.lightings, "--lightings")
     out = Path(args.out)
-    scenes = parse_list(args.scenes, str)
-    rates = parse_list(args.images_per_m, float)
-    lightings = parse_list(args.lightings, str)
     rows = []
     sources = set()
     total = 0

@@ -34,11 +34,15 @@ def run(args: argparse.Namespace) -> int:
     from ..evaluate.metrics import score_pass
     from ..fileio import atomic_write_bytes, atomic_write_text
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_list, run_methods, sources_label
+    from ._screwpass import PassSimulator, Progress, parse_common, run_methods, sources_label
+    from ..commands._args import option_context
+    from ..sim.lighting import get_preset
 
+    # One scene: the figure follows ten screws of one member.
+    (seed,), rates = parse_common(args, max_scenes=1)
+    with option_context("--lighting"):
+        get_preset(args.lighting)
     out = Path(args.out)
-    seed = parse_list(args.scenes, str)[0]
-    rates = parse_list(args.images_per_m, float)
     sim = PassSimulator(seed, args.lighting)
     member, src = sim.member(args.member)
     g = sim.member_gt

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..sim.scene import CARRYING_DEPTH_M, JOIST_DEPTH_M
 
-__all__ = ["add_arguments", "run", "CASES", "PAPER", "WRONG_MEMBER_DEG", "WRONG_HEIGHT_M", "capture_run", "classify",
+__all__ = ["add_arguments", "run", "parse_cases", "CASES", "PAPER", "WRONG_MEMBER_DEG", "WRONG_HEIGHT_M", "capture_run", "classify",
            "run_case", "summarise", "format_markdown"]
 
 #: Case -> number of runs in the paper.
@@ -63,8 +63,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="screwsight-out/table1", help="output folder (default %(default)s)")
     p.add_argument("--runs-scale", type=float, default=1.0, metavar="F",
                    help="scale the paper's 25/20/10 runs (e.g. 0.2 for a quick look)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="base seed of scenes and poses")
-    p.add_argument("--cases", default="ABC", help="which cases (default ABC)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="base seed of scenes and poses, >= 0 (default 0)")
+    p.add_argument("--cases", default="ABC", help="which cases, letters of ABC (default ABC)")
+
+
+def parse_cases(text: str) -> list[str]:
+    """The ``--cases`` letters (any of A, B, C, in any case; commas and spaces ignored), in order, once each.
+
+    Raises
+    ------
+    screwsight.commands._args.OptionError
+        No case, or a letter that is no case (it would be silently dropped,
+        leaving an empty table).
+    """
+    from ..commands._args import OptionError
+
+    letters = [c for c in str(text).upper() if c not in ", "]
+    bad = sorted({c for c in letters if c not in CASES})
+    if bad or not letters:
+        raise OptionError(f"--cases {text!r}: expected some of the letters {''.join(CASES)} (e.g. AC)"
+                          + (f", not {', '.join(repr(c) for c in bad)}" if bad else ""))
+    return list(dict.fromkeys(letters))
 
 
 def _bar(done: int, total: int, t0: float, label: str) -> None:
@@ -207,11 +226,12 @@ def format_markdown(summary: list[dict], seed: int, scale: float) -> str:
 def run(args: argparse.Namespace) -> int:
     from ..fileio import atomic_write_text
 
-    cases = [c for c in args.cases.upper() if c in CASES]
-    if args.runs_scale <= 0:
-        from ..errors import ScrewsightError
+    from ..commands._args import check_number
 
-        raise ScrewsightError(f"--runs-scale {args.runs_scale}: must be positive")
+    cases = parse_cases(args.cases)
+    check_number(args.runs_scale, "--runs-scale", gt=0.0)
+    # The scene and pose seeds derive from it and must be non-negative too.
+    check_number(args.seed, "--seed", ge=0)
     n = {c: max(1, int(round(CASES[c] * args.runs_scale))) for c in cases}
     total = sum(n.values())
     done = [0]

@@ -124,17 +124,24 @@ def pass_poses(member: Member, images_per_m: float = 30.0, offset_m: float = 0.3
     list of ndarray, shape (4, 4)
         ``T_base_camera`` at spacing ``1 / images_per_m`` along the member;
         the member runs along image u (see the module docstring).
+
+    Raises
+    ------
+    PosesError
+        ``images_per_m``, ``offset_m`` or the pass length not a positive
+        finite number.
     """
-    if not images_per_m > 0:
-        raise ValueError(f"images_per_m {images_per_m!r}: must be positive")
-    if not offset_m > 0:
-        raise ValueError(f"offset_m {offset_m!r}: must be positive")
+    # `not x > 0` also refuses NaN; infinities would ask for endless passes.
+    if not (images_per_m > 0 and math.isfinite(images_per_m)):
+        raise PosesError(f"images_per_m {images_per_m!r}: must be a positive number")
+    if not (offset_m > 0 and math.isfinite(offset_m)):
+        raise PosesError(f"offset_m {offset_m!r}: must be a positive number of metres")
     d = member.direction
     h = _horizontal(d)
     L = member.length
     run = L - 2 * margin_m if length_m is None else float(length_m)
-    if run <= 0:
-        raise ValueError(f"pass length {run:.3f} m: nothing to pass")
+    if not (run > 0 and math.isfinite(run)):
+        raise PosesError(f"pass length {run:.3f} m: nothing to pass")
     n = int(math.floor(run * images_per_m + 1e-9)) + 1
     s0 = (L - run) / 2
     poses = []

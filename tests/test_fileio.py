@@ -72,6 +72,8 @@ def test_write_errors_are_one_line_naming_the_file(tmp_path):
         fileio.check_output_file(tmp_path)
     with pytest.raises(OutputError, match="f.json is a file, not a folder"):
         fileio.check_output_dir(blocker / "out")
-    # and a good place is made and left empty
-    assert fileio.check_output_dir(tmp_path / "a" / "b").is_dir() and not any((tmp_path / "a" / "b").iterdir())
-    assert blocker.read_text() == "{}"
+    # a good place passes and nothing is left behind
+    fileio.check_output_dir(tmp_path / "a" / "b")
+    fileio.check_output_dir(tmp_path)
+    fileio.check_output_file(tmp_path / "c" / "x.json")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.json"] and blocker.read_text() == "{}"

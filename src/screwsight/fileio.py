@@ -35,7 +35,7 @@ def _why(exc: OSError) -> str:
 
 
 def check_output_dir(path: str | os.PathLike[str]) -> Path:
-    """Make sure results can be written into folder ``path`` (created if missing), before the work that makes them.
+    """Make sure results can be written into folder ``path``, before the work that makes them (nothing is created).
 
     Raises
     ------
@@ -48,22 +48,29 @@ def check_output_dir(path: str | os.PathLike[str]) -> Path:
 
 
 def _probe(folder: Path, named: Path) -> None:
-    """Create ``folder`` if missing and write a temp file in it; an OSError is one line naming ``named``."""
+    """Whether files can be made in ``folder`` (or in the folders a write would create); one line naming ``named``.
+
+    Nothing is left behind: an existing folder gets a temporary file written
+    and removed (a real write: ``os.access`` misses read-only mounts and
+    ACLs); a missing one is not created, its nearest existing parent must be
+    a folder one can create entries in.
+    """
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
     if existing is not None and not existing.is_dir():
         raise OutputError(f"{named}: cannot write here ({existing} is a file, not a folder)")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        # A real write: os.access misses read-only mounts and ACLs.
-        fd, tmp = tempfile.mkstemp(prefix=".screwsight-check.", dir=folder)
-        os.close(fd)
-        os.unlink(tmp)
+        if existing == folder:
+            fd, tmp = tempfile.mkstemp(prefix=".screwsight-check.", dir=folder)
+            os.close(fd)
+            os.unlink(tmp)
+        elif existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied", str(existing))
     except OSError as exc:
         raise OutputError(f"{named}: cannot write here ({_why(exc)})") from None
 
 
 def check_output_file(path: str | os.PathLike[str]) -> Path:
-    """Make sure a result file can be written at ``path`` (its folder created if missing), before the work.
+    """Make sure a result file can be written at ``path``, before the work (nothing is created).
 
     Raises
     ------

@@ -218,7 +218,9 @@ def test_cli_imports_a_bare_mcap_and_writes_a_report(plain_bag, tmp_path, capsys
     rc, out, err = _cli(capsys, "import-bag", str(plain_bag), "--left-topic", "/stereo/left/image_raw",
                         "--right-topic", "/stereo/right/image_raw", "--out", str(tmp_path / "rec"),
                         "--report", str(tmp_path / "r.json"))
-    assert rc == 0 and "imported 2 stereo pairs" in out and err == ""
+    # stderr: only the progress lines (a log gets a line per quarter)
+    assert rc == 0 and "imported 2 stereo pairs" in out
+    assert all(ln.startswith("importing stereo pairs: ") for ln in err.splitlines()), err
     assert json.loads((tmp_path / "r.json").read_text())["frames"] == 2
 
 

@@ -30,6 +30,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import ScrewsightError
+from .progress import ProgressBar
 
 __all__ = [
     "ClosedLoopResult",
@@ -352,30 +353,6 @@ def run_closed_loop(
 # ---------------------------------------------------------------------------- demo
 
 
-class _Progress:
-    """A one-line progress bar on stderr (plain lines when it is not a terminal)."""
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-        self.tty = sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-        self._last = -1
-
-    def __call__(self, done: int, total: int) -> None:
-        frac = done / max(total, 1)
-        if self.tty:
-            bar = "#" * int(30 * frac)
-            sys.stderr.write(f"\r  {self.label:<22} [{bar:<30}] {done}/{total} {time.perf_counter() - self.t0:5.1f} s")
-            if done == total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-        else:
-            step = int(frac * 4)
-            if step != self._last or done == total:
-                self._last = step
-                print(f"  {self.label}: {done}/{total} ({time.perf_counter() - self.t0:.1f} s)", file=sys.stderr)
-
-
 def _stage(msg: str) -> None:
     print(f"- {msg}", file=sys.stderr, flush=True)
 
@@ -425,12 +402,12 @@ def run_demo(
         world = World(generate_scene("default"), lighting="morning")
     scene = world.scene
     t_build = time.perf_counter() - t
-    bar = _Progress("flying the pass")
+    bar = ProgressBar("  flying the pass", 1)
     try:
         _stage("teach pose, capture, locate the member, plan the pass")
         res = run_closed_loop(out / "recording", scene, world.lighting.name, world=world,
                               images_per_m=images_per_m, pass_length_m=pass_length_m,
-                              progress=lambda stage, d, n: bar(d, n))
+                              progress=lambda stage, d, n: bar.update(d, total=n))
     finally:
         if own_world:
             world.close()
@@ -457,9 +434,9 @@ def run_demo(
     if map_pass is not None:
         _stage("detecting and mapping the screws along the pass")
         t = time.perf_counter()
-        bar2 = _Progress("detecting screws")
         passes = rec.passes
-        screws_result = map_pass(passes, rec.rig, loc.member, progress=lambda d: bar2(d, len(passes)))
+        bar2 = ProgressBar("  detecting screws", len(passes))
+        screws_result = map_pass(passes, rec.rig, loc.member, progress=bar2.update)
         res.timings_s["detect_and_map"] = time.perf_counter() - t
         evaluation = evaluate_pass(screws_result, gt, rec.rig, member_id=res.member_id)
     _stage("writing the report")

@@ -16,13 +16,13 @@ __all__ = ["add_parser", "run", "progress_printer"]
 
 
 def progress_printer(verb: str):
-    """A one-line progress counter on a terminal's stderr; nothing when piped."""
-    if not sys.stderr.isatty():
-        return None
+    """A ``progress(done, total)`` callback: the shared progress bar of ``verb`` stereo pairs."""
+    from ..progress import ProgressBar
+
+    bar = ProgressBar(f"{verb} stereo pairs", 1)
 
     def show(done: int, total: int) -> None:
-        end = "\n" if done == total else ""
-        print(f"\r{verb} {done}/{total} stereo pairs", end=end, file=sys.stderr, flush=True)
+        bar.update(done, total=total)
 
     return show
 

@@ -108,13 +108,10 @@ def run(args: argparse.Namespace) -> int:
     passes = rec.passes
     n = len(passes)
 
-    def progress(k: int) -> None:
-        if sys.stderr.isatty() or k == n:
-            bar = "#" * int(30 * k / max(n, 1))
-            print(f"\rdetecting [{bar:<30}] {k}/{n}", end="\n" if k == n else "", file=sys.stderr, flush=True)
+    from ..progress import ProgressBar
 
     res = map_pass(passes, rec.rig, member, method=args.method, head_diameter_m=args.head_diameter,
-                   progress=progress)
+                   progress=ProgressBar("detecting", n).update)
     out: dict = {
         "status": "ok",
         "member": member.to_json(),

@@ -14,7 +14,6 @@ Poses, one of:
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def add_scene_args(p: argparse.ArgumentParser) -> None:
@@ -96,9 +95,12 @@ def run(args: argparse.Namespace) -> int:
                                       "too short for a pass (0.05 m margin at each end)")
             poses += pass_poses(member, images_per_m=args.images_per_m, offset_m=args.offset, length_m=length)
 
+    from ..progress import ProgressBar
+
+    bar = ProgressBar("simulate: frames", len(poses))
+
     def progress(done: int, total: int) -> None:
-        if sys.stderr.isatty() or done == total:
-            print(f"\rsimulate: frame {done}/{total}", end="" if done < total else "\n", file=sys.stderr)
+        bar.update(done, total=total)
 
     out = simulate_recording(args.out, scene, args.lighting, poses, roles, shadows=not args.no_shadows,
                              overwrite=args.overwrite, joints=joints, progress=progress)

@@ -12,15 +12,18 @@ says which.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..member import MemberEstimate
 
-__all__ = ["SimFrame", "PassSimulator", "Progress", "common_arguments", "parse_common", "parse_lightings",
+if TYPE_CHECKING:
+    from ..progress import ProgressBar
+
+__all__ = ["SimFrame", "PassSimulator", "common_arguments", "parse_common", "parse_lightings",
            "sources_label"]
 
 
@@ -38,19 +41,6 @@ class SimFrame:
 
     def load_right(self) -> np.ndarray:
         return self.right
-
-
-class Progress:
-    """A one-line progress bar on stderr."""
-
-    def __init__(self, total: int, label: str) -> None:
-        self.total, self.label, self.done = max(int(total), 1), label, 0
-
-    def step(self, k: int = 1, note: str = "") -> None:
-        self.done += k
-        bar = "#" * int(30 * self.done / self.total)
-        end = "\n" if self.done >= self.total else ""
-        print(f"\r{self.label} [{bar:<30}] {self.done}/{self.total} {note:<28}", end=end, file=sys.stderr, flush=True)
 
 
 def common_arguments(parser, ipm_default: str) -> None:
@@ -183,7 +173,7 @@ class PassSimulator:
         return [arm.fk(arm.clip(q + rng.normal(0.0, servo_error_rad, 7))) for q in plan.joints]
 
     def frames(self, images_per_m: float, length_m: float = 1.0, offset_m: float = 0.3,
-               progress: Progress | None = None, *, flight: str = "straight",
+               progress: ProgressBar | None = None, *, flight: str = "straight",
                member: object = None) -> list[SimFrame]:
         """The pass's rendered frames (see :meth:`poses`); a pose rendered before is reused."""
         out = []

@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
 
     from ..fileio import atomic_write_bytes, atomic_write_text
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_common, parse_lightings, run_methods, sources_label
+    from ..progress import ProgressBar
+    from ._screwpass import PassSimulator, parse_common, parse_lightings, run_methods, sources_label
 
     # One scene and one rate: the figure plots images of one pass.
     (seed,), (rate,) = parse_common(args, max_scenes=1, max_rates=1)
@@ -45,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     sim0 = PassSimulator(seed, lightings[0])
     n = len(pass_poses(sim0.member_gt, rate, 0.3, length_m=args.length))
     sim0.close()
-    bar = Progress(n * len(lightings), "fig6")
+    bar = ProgressBar("fig6", n * len(lightings))
     for light in lightings:
         sim = PassSimulator(seed, light)
         member, src = sim.member(args.member)
@@ -56,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
                 best = max((c.score for c in fd.candidates), default=float("nan"))
                 rows.append((light, meth, fd.index, fd.max_corr if meth == "paper" else best, len(fd.candidates)))
         sim.close()
+    bar.finish()
     atomic_write_text(out / "fig6.csv", "lighting,method,image,correlation,candidates\n" + "".join(
         f"{a},{b},{c},{d:.6g},{e}\n" for a, b, c, d, e in rows))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)

@@ -40,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     from ..fileio import atomic_write_text
     from ..screws.mapping import evaluate_pass
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_common, parse_lightings, run_methods
+    from ..progress import ProgressBar
+    from ._screwpass import PassSimulator, parse_common, parse_lightings, run_methods
 
     scenes, rates = parse_common(args)
     lightings = parse_lightings(args.lightings, "--lightings")
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         sim = PassSimulator(seed, lightings[0])
         total += len(lightings) * sum(len(pass_poses(sim.member_gt, r, 0.3, length_m=args.length)) for r in rates)
         sim.close()
-    bar = Progress(total, "fig7")
+    bar = ProgressBar("fig7", total)
     for seed in scenes:
         for light in lightings:
             sim = PassSimulator(seed, light)
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
                                  "member": source, **_member_error(member, sim.member_gt)})
             sim.close()
     keys = list(rows[0].keys())
+    bar.finish()
     atomic_write_text(out / "fig7.csv", "\n".join([",".join(keys)] + [
         ",".join(_fmt(r[k]) for k in keys) for r in rows]) + "\n")
     summary = _summary(rows, lightings, rates)

@@ -34,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
     from ..evaluate.metrics import score_pass
     from ..fileio import atomic_write_bytes, atomic_write_text
     from ..sim.poses import pass_poses
-    from ._screwpass import PassSimulator, Progress, parse_common, run_methods, sources_label
+    from ..progress import ProgressBar
+    from ._screwpass import PassSimulator, parse_common, run_methods, sources_label
     from ..commands._args import option_context
     from ..sim.lighting import get_preset
 
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     mine = [s for s in sim.scene.ground_truth.screws_on(g.id) if s.visible]
     ten = sorted(sorted(mine, key=lambda s: abs(float((s.position - mid) @ g.direction)))[:10],
                  key=lambda s: float((s.position - g.start) @ g.direction))
-    bar = Progress(sum(len(pass_poses(g, r, 0.3, length_m=args.length)) for r in rates), "fig8")
+    bar = ProgressBar("fig8", sum(len(pass_poses(g, r, 0.3, length_m=args.length)) for r in rates))
     counts = {}
     for rate in rates:
         res = run_methods(sim.frames(rate, args.length, progress=bar, flight=args.flight, member=member), sim.rig, member)
@@ -58,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
             ps = score_pass(r.frames, r.poses, sim.rig.left, sim.scene.ground_truth.screws, g.id)
             counts[(meth, rate)] = [ps.detections.get(s.id, 0) for s in ten]
     sim.close()
+    bar.finish()
     atomic_write_text(out / "fig8.csv", "method,images_per_m," + ",".join(f"screw{k}" for k in range(1, 11))
                       + "\n" + "".join(f"{m},{q:g}," + ",".join(str(c) for c in v) + "\n"
                                        for (m, q), v in counts.items()))

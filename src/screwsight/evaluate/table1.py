@@ -31,8 +31,6 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -84,16 +82,6 @@ def parse_cases(text: str) -> list[str]:
         raise OptionError(f"--cases {text!r}: expected some of the letters {''.join(CASES)} (e.g. AC)"
                           + (f", not {', '.join(repr(c) for c in bad)}" if bad else ""))
     return list(dict.fromkeys(letters))
-
-
-def _bar(done: int, total: int, t0: float, label: str) -> None:
-    n = 30
-    k = int(round(n * done / max(total, 1)))
-    el = time.time() - t0
-    eta = el / done * (total - done) if done else 0.0
-    sys.stderr.write(f"\rtable1 [{'#' * k}{'.' * (n - k)}] {done}/{total} {label:<12s} "
-                     f"{el:5.0f} s, {eta:4.0f} s left")
-    sys.stderr.flush()
 
 
 def capture_run(case: str, k: int, seed: int):
@@ -224,26 +212,22 @@ def format_markdown(summary: list[dict], seed: int, scale: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..fileio import atomic_write_text
-
     from ..commands._args import check_number
+    from ..fileio import atomic_write_text
+    from ..progress import ProgressBar
 
     cases = parse_cases(args.cases)
     check_number(args.runs_scale, "--runs-scale", gt=0.0)
     # The scene and pose seeds derive from it and must be non-negative too.
     check_number(args.seed, "--seed", ge=0)
     n = {c: max(1, int(round(CASES[c] * args.runs_scale))) for c in cases}
-    total = sum(n.values())
-    done = [0]
-    t0 = time.time()
+    bar = ProgressBar("table1", sum(n.values()))
 
     def progress(label: str) -> None:
-        done[0] += 1
-        _bar(done[0], total, t0, f"case {label}")
+        bar.step(note=f"case {label}")
 
     out = Path(args.out)
     rows: list[dict] = []
-    _bar(0, total, t0, "")
     for c in cases:
         rows += run_case(c, n[c], args.seed, progress)
         # Write what is done so far: an interrupted run keeps its rows.
@@ -252,7 +236,6 @@ def run(args: argparse.Namespace) -> int:
         w.writeheader()
         w.writerows(rows)
         atomic_write_text(out / "table1.csv", buf.getvalue())
-    sys.stderr.write("\n")
     summary = summarise(rows)
     md = format_markdown(summary, args.seed, args.runs_scale)
     atomic_write_text(out / "table1.md", md)

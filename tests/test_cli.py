@@ -65,3 +65,13 @@ def test_an_uncaught_os_error_is_one_line(tmp_path, capsys, monkeypatch):
     assert main(["info", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"screwsight info: error: {tmp_path / 'x'}: Permission denied"
+
+
+def test_a_usage_error_is_one_line_exit_2(capsys):
+    import pytest
+
+    for argv in (["plan", "/nonexist"], ["run"], ["locate", "x", "--method", "nope"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and err.count("\n") == 1 and err.startswith(f"screwsight {argv[0]}: error: "), err

@@ -22,6 +22,7 @@ from screwsight.camera import (
     save_stereo,
     write_camera_info,
 )
+from screwsight.camera.calibfile import check_plausible
 from screwsight.errors import CalibrationError
 from screwsight.transforms import make_transform, rotation_about
 
@@ -173,8 +174,34 @@ def test_yaml_round_trip_property(tmp_path: Path, w, h, f, skew, c, D, rvec, Pta
     P[2, 3] = 0.0
     cam = PinholeCamera(w, h, K, np.array(D), R=R, P=P, name=name)
     path = write_camera_info(tmp_path / "cam.yaml", cam)
-    assert read_camera_info(path) == cam
     assert path.read_text() == format_camera_info(cam)
+    try:
+        check_plausible(cam, str(path))
+    except CalibrationError as exc:
+        # A camera no lens can have is refused on reading, with the same one line.
+        with pytest.raises(CalibrationError) as info:
+            read_camera_info(path)
+        assert str(info.value) == str(exc) and "\n" not in str(exc)
+        return
+    assert read_camera_info(path) == cam
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    w=st.integers(16, 5000), ratio=st.floats(0.5, 1.0), fov=st.floats(2.0, 70.0), aspect=st.floats(0.9, 1.1),
+    skew=st.floats(-1.0, 1.0), c=st.tuples(st.floats(0.3, 0.7), st.floats(0.3, 0.7)),
+    D=st.lists(st.floats(-0.02, 0.02), min_size=5, max_size=5), rvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
+    name=_names,
+)
+def test_yaml_round_trip_property_of_plausible_cameras(tmp_path: Path, w, ratio, fov, aspect, skew, c, D, rvec,
+                                                        name) -> None:
+    h = max(8, int(w * ratio))
+    f = w / 2 / np.tan(np.radians(fov) / 2)
+    K = np.array([[f, skew, c[0] * (w - 1)], [0.0, f * aspect, c[1] * (h - 1)], [0.0, 0.0, 1.0]])
+    R, _ = cv2.Rodrigues(np.array(rvec))
+    cam = PinholeCamera(w, h, K, np.array(D), R=R, P=np.hstack([K, np.zeros((3, 1))]), name=name)
+    path = write_camera_info(tmp_path / "cam.yaml", cam)
+    assert read_camera_info(path) == cam
 
 
 # --- bad input: one test each, the message names the file and the field ---
@@ -275,7 +302,8 @@ def test_stereo_right_of_left_sign(tmp_path: Path, rig: StereoRig) -> None:
 def test_stereo_without_baseline(tmp_path: Path, rig: StereoRig) -> None:
     write_camera_info(tmp_path / "left.yaml", rig.left)
     write_camera_info(tmp_path / "right.yaml", rig.right.with_(P=rig.left.P))
-    with pytest.raises(CalibrationError, match=r"right\.yaml: projection_matrix P\[0\]\[3\] = 0: no baseline"):
+    with pytest.raises(CalibrationError, match=r"right\.yaml: projection_matrix P\[0\]\[3\] = 0\.0: baseline 0 mm, "
+                                               r"expected 1-2000 mm \(no baseline: a monocular calibration\?\)$"):
         load_stereo(tmp_path / "left.yaml", tmp_path / "right.yaml")
 
 
@@ -284,3 +312,62 @@ def test_stereo_size_mismatch(tmp_path: Path, rig: StereoRig) -> None:
     write_camera_info(tmp_path / "right.yaml", rig.right.with_(width=1280, height=960))
     with pytest.raises(CalibrationError, match=r"right\.yaml: image size 1280x960 differs from .*left\.yaml's 640x480"):
         load_stereo(tmp_path / "left.yaml", tmp_path / "right.yaml")
+
+
+# --- physically impossible values (docs/camera.md, "Plausibility") ---
+
+
+def _edit(tmp_path: Path, rig: StereoRig, side: str, **changes) -> tuple[Path, Path]:
+    """The rig's two files with ``side``'s camera changed (K, D or P as arrays)."""
+    cams = {"left": rig.left, "right": rig.right}
+    cams[side] = cams[side].with_(**changes)
+    return (write_camera_info(tmp_path / "left.yaml", cams["left"]),
+            write_camera_info(tmp_path / "right.yaml", cams["right"]))
+
+
+def _P(cam, row: int, col: int, value: float) -> np.ndarray:
+    P = cam.P.copy()
+    P[row, col] = value
+    return P
+
+
+def _K(cam, row: int, col: int, value: float) -> np.ndarray:
+    K = cam.K.copy()
+    K[row, col] = value
+    return K
+
+
+@pytest.mark.parametrize("side, change, message", [
+    ("right", lambda c: {"P": _P(c, 0, 3, -5469.2)}, r"right\.yaml: projection_matrix P\[0\]\[3\] = -5469\.2: "
+                                                     r"baseline 120\d\d\.?\d* mm, expected 1-2000 mm"),
+    ("right", lambda c: {"P": _P(c, 0, 3, -0.0005)}, r"right\.yaml: projection_matrix P\[0\]\[3\] = -0\.0005: "
+                                                     r"baseline 0\.001\d* mm"),
+    ("right", lambda c: {"P": _P(c, 1, 3, 5.0)}, r"right\.yaml: projection_matrix P\[1\]\[3\] = 5\.0, expected 0"),
+    ("left", lambda c: {"K": _K(c, 0, 2, 5000.1)}, r"left\.yaml: camera_matrix cx = 5000\.1 px is outside the "
+                                                   r"640x480 image"),
+    ("left", lambda c: {"K": _K(c, 1, 2, -3.0)}, r"left\.yaml: camera_matrix cy = -3\.0 px is outside"),
+    ("left", lambda c: {"P": _P(c, 0, 2, 700.0)}, r"left\.yaml: projection_matrix cx' = 700\.0 px is outside"),
+    ("left", lambda c: {"K": _K(c, 0, 0, 5.0)}, r"left\.yaml: camera_matrix fx = 5\.0 px gives a 178 deg field of "
+                                                r"view over 640 px, expected 1-170 deg"),
+    ("left", lambda c: {"K": _K(c, 1, 1, 1e5)}, r"left\.yaml: camera_matrix fy = 100000\.0 px gives a 0\.275 deg"),
+    ("left", lambda c: {"D": np.array([50.0, 0.0, 0.0, 0.0, 0.0])},
+     r"left\.yaml: distortion_coefficients \[50, 0, 0, 0, 0\] stretch the corner \(-0\.5, -0\.5\) px [\d.]+ times"),
+    ("left", lambda c: {"D": np.array([-2.0, 0.0, 0.0, 0.0, 0.0])},
+     r"left\.yaml: distortion_coefficients \[-2, 0, 0, 0, 0\] fold back inside the image"),
+])
+def test_impossible_calibration_is_refused_naming_file_and_field(tmp_path: Path, rig: StereoRig, side, change,
+                                                                 message) -> None:
+    cam = getattr(rig, side)
+    lp, rp = _edit(tmp_path, rig, side, **change(cam))
+    with pytest.raises(CalibrationError, match=message) as info:
+        load_stereo(lp, rp)
+    assert "\n" not in str(info.value)
+
+
+def test_plausible_calibrations_pass(rig: StereoRig) -> None:
+    # The fixture's BumbleBee2-like pair (66 deg, barrel k1 -0.33), and baselines near 1 mm and 2 m.
+    check_plausible(rig.left, "left.yaml")
+    check_plausible(rig.right, "right.yaml")
+    for b in (0.0011, 1.99):
+        P = _P(rig.right, 0, 3, -rig.right.P[0, 0] * b)
+        assert StereoRig.from_cameras(rig.left, rig.right.with_(P=P)).baseline_m == pytest.approx(b, rel=1e-2)

@@ -165,7 +165,7 @@ def test_rectify_rejects_wrong_image_size(rig: StereoRig) -> None:
 
 def test_from_cameras_rejects_a_monocular_pair() -> None:
     cam = bumblebee2_like()
-    with pytest.raises(CalibrationError, match="right: projection_matrix has P\\[0\\]\\[3\\] = 0: no baseline"):
+    with pytest.raises(CalibrationError, match=r"^right: projection_matrix P\[0\]\[3\] = 0\.0: baseline 0 mm, .*no baseline"):
         StereoRig.from_cameras(cam.with_(name="left"), cam.with_(name="right"))
 
 

@@ -38,7 +38,8 @@ from ..fileio import atomic_write_text
 from .pinhole import PinholeCamera, check_camera_fields
 from .stereo import StereoRig
 
-__all__ = ["read_camera_info", "write_camera_info", "load_stereo", "save_stereo", "format_camera_info"]
+__all__ = ["read_camera_info", "write_camera_info", "load_stereo", "save_stereo", "format_camera_info",
+           "check_plausible", "FOV_RANGE_DEG", "MAX_CORNER_STRETCH"]
 
 _KEYS = {
     "K": ("camera_matrix", "K", "k", "cameraMatrix", "intrinsic_matrix", "intrinsics"),
@@ -53,6 +54,16 @@ _KEYS = {
     "name": ("camera_name", "name"),
 }
 _MATRIX_SHAPES = {"K": (3, 3), "R": (3, 3), "P": (3, 4)}
+#: Fields of view a camera may have along an image axis, degrees (from fx over
+#: the width, fy over the height, without distortion): under 1 deg is a
+#: telescope, over 170 deg a fisheye that plumb_bob cannot model. For 640 px:
+#: fx between 28 and 36 700 px.
+FOV_RANGE_DEG = (1.0, 170.0)
+#: Largest stretch of the image corners by the distortion (distorted over ideal
+#: radius): 2 is 100 % pincushion; real lenses stay within a few per cent, so
+#: more is a mistyped coefficient (k1 = 50 stretches a 640 x 480 image's
+#: corners 3.6 times).
+MAX_CORNER_STRETCH = 2.0
 _FIELD_NAMES = {"K": "camera_matrix", "D": "distortion_coefficients", "R": "rectification_matrix",
                 "P": "projection_matrix"}
 # Spellings of the distortion models that are plumb_bob under another name.
@@ -176,7 +187,8 @@ def read_camera_info(path: str | os.PathLike[str]) -> PinholeCamera:
     Raises
     ------
     CalibrationError
-        One line naming the file and the field (or the line of a YAML error).
+        One line naming the file and the field (or the line of a YAML error);
+        also a camera no lens can have (:func:`check_plausible`).
     """
     path = Path(path)
     data = _load_yaml(path)
@@ -235,10 +247,72 @@ def read_camera_info(path: str | os.PathLike[str]) -> PinholeCamera:
     _, name = _get(data, "name")
     name = path.stem if name is None else str(name)
     checked = check_camera_fields(width, height, fields["K"], fields["D"], fields["R"], fields["P"], model, who=fname)
-    return PinholeCamera(
+    camera = PinholeCamera(
         checked["width"], checked["height"], checked["K"], checked["D"], checked["R"], checked["P"],
         name=name, distortion_model=model,
     )
+    check_plausible(camera, fname)
+    return camera
+
+
+def check_plausible(camera: PinholeCamera, who: str) -> None:
+    """Refuse a camera no lens can have; the bounds are in docs/camera.md.
+
+    - the principal point (``cx, cy`` of ``camera_matrix`` and of
+      ``projection_matrix``) inside the image: an optical axis off the
+      sensor is a mistyped number;
+    - a field of view of :data:`FOV_RANGE_DEG` along each axis, for the raw
+      (``fx``, ``fy``) and the rectified (``fx'``, ``fy'``) focal length;
+    - a lens model that does not fold back inside the image: every image
+      corner must have its ray before the fold (where the radial distortion
+      stops growing, :meth:`PinholeCamera.undistort` gives NaN past it), and
+      the distortion stretches the corners at most :data:`MAX_CORNER_STRETCH`
+      times.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    who : str
+        The file name, the start of the message.
+
+    Raises
+    ------
+    CalibrationError
+        One line naming the file and the field.
+    """
+    import math
+
+    w, h = camera.width, camera.height
+    for field, M in (("camera_matrix", camera.K), ("projection_matrix", camera.P)):
+        prime = "'" if field == "projection_matrix" else ""
+        for axis, c, n in (("cx", M[0, 2], w), ("cy", M[1, 2], h)):
+            # Pixel-centre convention: the image spans -0.5 .. n - 0.5.
+            if not -0.5 <= c <= n - 0.5:
+                raise CalibrationError(f"{who}: {field} {axis}{prime} = {float(c)!r} px is outside the {w}x{h} image "
+                                       f"(expected -0.5 to {n - 0.5:g})")
+        lo, hi = FOV_RANGE_DEG
+        for axis, f, n in (("fx", M[0, 0], w), ("fy", M[1, 1], h)):
+            fov = 2.0 * math.degrees(math.atan(n / (2.0 * f)))
+            if not lo <= fov <= hi:
+                raise CalibrationError(f"{who}: {field} {axis}{prime} = {float(f)!r} px gives a {fov:.3g} deg field of "
+                                       f"view over {n} px, expected {lo:g}-{hi:g} deg")
+    if not camera.has_distortion:
+        return
+    corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
+    centre = np.array([camera.cx, camera.cy])
+    focal = np.array([camera.fx, camera.fy])
+    ideal = (camera.undistort(corners) - centre) / focal
+    dist = (corners - centre) / focal
+    coeffs = ", ".join(f"{v:g}" for v in camera.D)
+    for uv, xi, xd in zip(corners, ideal, dist):
+        if not np.all(np.isfinite(xi)):
+            raise CalibrationError(f"{who}: distortion_coefficients [{coeffs}] fold back inside the image: the corner "
+                                   f"({uv[0]:g}, {uv[1]:g}) px has no ray (the lens model stops being monotonic)")
+        ri, rd = float(np.hypot(*xi)), float(np.hypot(*xd))
+        if ri > 0 and rd / ri > MAX_CORNER_STRETCH:
+            raise CalibrationError(f"{who}: distortion_coefficients [{coeffs}] stretch the corner ({uv[0]:g}, "
+                                   f"{uv[1]:g}) px {rd / ri:.3g} times, expected at most {MAX_CORNER_STRETCH:g} "
+                                   "(real lenses: a few per cent)")
 
 
 def _fmt(x: float) -> str:
@@ -299,10 +373,14 @@ def write_camera_info(path: str | os.PathLike[str], camera: PinholeCamera) -> Pa
 def load_stereo(left_path: str | os.PathLike[str], right_path: str | os.PathLike[str]) -> StereoRig:
     """Read a stereo pair's two calibration files and check that they belong together.
 
-    Checks: same image size; the left camera's ``P[0][3]`` is 0; the right's
-    ``P[0][3] = -fx' * baseline`` is negative (positive means the files are
-    swapped, zero means a monocular calibration); the rectified intrinsics
-    agree.
+    Checks: each camera plausible (:func:`read_camera_info`); same image
+    size; the left camera's ``P[0][3]`` and ``P[1][3]`` are 0; the right's
+    ``P[0][3] = -fx' * baseline`` is not positive (positive means the files
+    are swapped); then :class:`StereoRig`'s own checks: the rectified
+    intrinsics agree, the right ``P[1][3]`` is 0 (the rectified cameras differ
+    only along x) and the baseline is within
+    :data:`screwsight.camera.stereo.BASELINE_RANGE_M` (1 mm to 2 m; zero is a
+    monocular calibration).
 
     Returns
     -------
@@ -321,23 +399,16 @@ def load_stereo(left_path: str | os.PathLike[str], right_path: str | os.PathLike
             f"{lp}: projection_matrix P[0][3] = {float(left.P[0, 3])!r}, expected 0 for the left camera "
             "(are left and right swapped?)"
         )
-    if right.P[0, 3] == 0.0 and right.P[1, 3] == 0.0:
-        raise CalibrationError(f"{rp}: projection_matrix P[0][3] = 0: no baseline (a monocular calibration?)")
     if right.P[0, 3] > 0.0:
         raise CalibrationError(
             f"{rp}: projection_matrix P[0][3] = {float(right.P[0, 3])!r} > 0: this camera is left of the other "
             "(are left and right swapped?)"
         )
-    A, B = left.P[:, :3].copy(), right.P[:, :3].copy()
-    A[0, 2] = B[0, 2] = 0.0
-    if not np.allclose(A, B, rtol=1e-6, atol=1e-6):
-        raise CalibrationError(
-            f"{rp}: projection_matrix intrinsics differ from {lp}'s (not a rectified stereo pair)"
-        )
     try:
         return StereoRig.from_cameras(left, right)
     except CalibrationError as exc:
-        raise CalibrationError(f"{rp}: {exc}") from None
+        # The rig names the camera by its camera_name; the file says more.
+        raise CalibrationError(f"{rp}: {str(exc).removeprefix(f'{right.name}: ')}") from None
 
 
 def save_stereo(folder: str | os.PathLike[str], rig: StereoRig) -> tuple[Path, Path]:

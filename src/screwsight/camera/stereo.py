@@ -25,7 +25,13 @@ from ..errors import CalibrationError, ImageError
 from ..transforms import check_rigid, make_transform
 from .pinhole import PinholeCamera
 
-__all__ = ["StereoRig"]
+__all__ = ["StereoRig", "BASELINE_RANGE_M"]
+
+#: Baselines a rig may have, metres. A wrist stereo camera: under 1 mm the
+#: disparity at the pass's 0.3 m is under 2 px for a 500 px lens (no depth,
+#: and a P[0][3] that small is a unit slip or a monocular file); over 2 m the
+#: two cameras could not sit on one wrist (the PA-10 reaches 1.1 m).
+BASELINE_RANGE_M = (0.001, 2.0)
 
 
 class StereoRig:
@@ -42,6 +48,13 @@ class StereoRig:
         Raw left optical frame -> raw right optical frame, metres.
     baseline_m : float
         Distance between the optical centres, metres.
+
+    Raises
+    ------
+    CalibrationError
+        Image sizes differ, the rectified intrinsics differ in more than cx,
+        the right ``P[1][3]`` is not 0, or the baseline is outside
+        :data:`BASELINE_RANGE_M` (1 mm to 2 m).
     """
 
     def __init__(self, left: PinholeCamera, right: PinholeCamera, T_right_left: np.ndarray) -> None:
@@ -63,8 +76,21 @@ class StereoRig:
                 f"{right.name}: projection_matrix intrinsics {P2[:, :3].ravel().tolist()} differ from "
                 f"{left.name}'s {P1[:, :3].ravel().tolist()} in more than cx (not a rectified pair)"
             )
-        if abs(P2[1, 3]) > abs(P2[0, 3]):
-            raise CalibrationError(f"{right.name}: projection_matrix P[1][3] != 0: a vertical stereo rig is not supported")
+        # Rectified cameras differ only along x (OpenCV / ROS layout): a P[1][3]
+        # would shift the right rows, and the disparity search runs along them.
+        # 1e-9 px m allows the rounding of a file's decimal text only.
+        if abs(P2[1, 3]) > 1e-9 * max(1.0, abs(P2[0, 3])):
+            raise CalibrationError(
+                f"{right.name}: projection_matrix P[1][3] = {float(P2[1, 3])!r}, expected 0 (the rectified cameras "
+                "differ only along x; a vertical stereo rig is not supported)"
+            )
+        lo, hi = BASELINE_RANGE_M
+        if not lo <= self.baseline_m <= hi:
+            hint = " (no baseline: a monocular calibration?)" if self.baseline_m == 0.0 else " for a wrist stereo camera"
+            raise CalibrationError(
+                f"{right.name}: projection_matrix P[0][3] = {float(P2[0, 3])!r}: baseline {self.baseline_m * 1e3:.6g} mm, "
+                f"expected {lo * 1e3:g}-{hi * 1e3:g} mm{hint}"
+            )
 
     def __repr__(self) -> str:
         return (
@@ -94,10 +120,7 @@ class StereoRig:
             raise CalibrationError(f"right camera: image size {right.size} differs from the left camera's {left.size}")
         t1 = np.linalg.solve(left.P[:, :3], left.P[:, 3])
         t2 = np.linalg.solve(right.P[:, :3], right.P[:, 3])
-        if abs(t2[0] - t1[0]) == 0.0 and abs(t2[1] - t1[1]) == 0.0:
-            raise CalibrationError(
-                f"{right.name}: projection_matrix has P[0][3] = 0: no baseline (a monocular calibration?)"
-            )
+        # No baseline (P[0][3] = 0) is refused by the constructor's baseline range.
         R = right.R.T @ left.R
         t = right.R.T @ (t2 - t1)
         # R is a product of two checked rotations; re-orthonormalise away the

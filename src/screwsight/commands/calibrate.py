@@ -65,7 +65,7 @@ def expand_images(patterns: list[str], option: str) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..camera.calibfile import save_stereo
+    from ..camera.calibfile import check_plausible, save_stereo
     from ..camera.calibrate import NotEnoughViews, calibrate_stereo, parse_pattern
 
     from ._args import check_number
@@ -101,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
               f"  D [{d}]")
     print(f"stereo RMS {cal.rms_stereo_px:.3f} px  baseline {rig.baseline_m * 1e3:.2f} mm  "
           f"rectified f {rig.f_rect_px:.2f} px")
+    # Write nothing the reader would refuse (a principal point off the image, a folding lens model).
+    for name, cam in (("left.yaml", rig.left), ("right.yaml", rig.right)):
+        check_plausible(cam, str(Path(args.out) / name))
     lp, rp = save_stereo(Path(args.out), rig)
     print(f"wrote {lp} and {rp}")
     return 0

@@ -150,27 +150,33 @@ def _strips_image(seed=0):
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
+def _partner_search_inputs():
+    """The partner search's inputs on the strips image: edges, gradients, known pairs, centre, params."""
+    img = _strips_image()
+    p = RobustParams()
+    grads = _gradients(img, p.blur_sigma_px)
+    edges = find_edges(img, p, grads)
+    return edges, grads, find_pairs(edges, p), np.array([319.5, 239.5]), p
+
+
+def _refined(pp):
+    """Seeds a partner search has refined so far."""
+    return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
+
+
 def test_lazy_partner_pairs_are_the_nearest_of_the_whole_search():
     """The partner search asked for its first k pairs gives the k nearest of
     the whole search (the same pairs, to the last bits of a sum: its seeds
     are refined in other batches), refining fewer seeds for fewer pairs."""
     import itertools
 
-    img = _strips_image()
-    p = RobustParams()
-    grads = _gradients(img, p.blur_sigma_px)
-    edges = find_edges(img, p, grads)
-    known = find_pairs(edges, p)
-    c = np.array([319.5, 239.5])
+    edges, grads, known, c, p = _partner_search_inputs()
     whole = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
     every = list(whole)
     assert len(every) >= 2
     assert [q.distance_to(c) for q in every] == sorted(q.distance_to(c) for q in every)
     assert [(q.width_px, q.overlap) for q in every] == [
         (q.width_px, q.overlap) for q in find_partner_pairs(edges, grads[1], grads[2], c, 96.0, known, p)]
-
-    def refined(pp):
-        return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
 
     for k in range(1, len(every) + 1):
         lazy = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
@@ -180,7 +186,7 @@ def test_lazy_partner_pairs_are_the_nearest_of_the_whole_search():
             assert np.abs(a.centre_segment() - b.centre_segment()).max() < 1e-9
             assert abs(a.width_px - b.width_px) < 1e-9
         if k == 1:
-            assert refined(lazy) < refined(whole)
+            assert _refined(lazy) < _refined(whole)
 
 
 def test_partner_pairs_within_a_limit_are_those_of_the_whole_search():
@@ -188,24 +194,16 @@ def test_partner_pairs_within_a_limit_are_those_of_the_whole_search():
     lies within the limit, else None with nothing taken (a later call goes
     on from there); asked for nothing nearer than its nearest pair, the
     search refines fewer seeds than for that pair."""
-    img = _strips_image()
-    p = RobustParams()
-    grads = _gradients(img, p.blur_sigma_px)
-    edges = find_edges(img, p, grads)
-    known = find_pairs(edges, p)
-    c = np.array([319.5, 239.5])
+    edges, grads, known, c, p = _partner_search_inputs()
     every = find_partner_pairs(edges, grads[1], grads[2], c, 96.0, known, p)
     dist = [q.distance_to(c) for q in every]
     assert len(every) >= 2 and dist[0] < dist[1]
 
-    def refined(pp):
-        return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
-
     lazy = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
     assert lazy.next_within(0.5 * dist[0]) is None
-    short = refined(lazy)
+    short = _refined(lazy)
     first = lazy.next_within(dist[0])
-    assert refined(lazy) > short
+    assert _refined(lazy) > short
     assert lazy.next_within(0.5 * (dist[0] + dist[1])) is None
     second = lazy.next_within(np.inf)
     for a, b in zip((first, second), every):
@@ -217,12 +215,7 @@ def test_partner_search_looks_only_where_the_operator_aims():
     are searched only at the offsets that put the pair's centre line within
     it of the centre (here 36 px: of the strips' partner pairs, 25 and 47 px
     off, the nearer), fewer seeds than up to ``max_dist_px``."""
-    img = _strips_image()
-    p = RobustParams()
-    grads = _gradients(img, p.blur_sigma_px)
-    edges = find_edges(img, p, grads)
-    known = find_pairs(edges, p)
-    c = np.array([319.5, 239.5])
+    edges, grads, known, c, p = _partner_search_inputs()
     wide = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p)
     near = PartnerPairs(edges, grads[1], grads[2], c, 96.0, known, p, 36.0)
     all_wide, all_near = list(wide), list(near)
@@ -233,10 +226,7 @@ def test_partner_search_looks_only_where_the_operator_aims():
     for a, b in zip(all_near, same):
         assert np.abs(a.centre_segment() - b.centre_segment()).max() < 1e-9 and abs(a.width_px - b.width_px) < 1e-9
 
-    def refined(pp):
-        return sum(sd.nxt for it in pp.items if it["sides"] is not None for sd in it["sides"])
-
-    assert refined(near) < refined(wide)
+    assert _refined(near) < _refined(wide)
 
 
 def test_early_stopped_band_search_decides_as_the_full_one():

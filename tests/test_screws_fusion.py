@@ -516,3 +516,120 @@ def test_the_sweeps_reuse_the_images_the_pass_read(rig, frames, monkeypatch):
     res0 = map_pass(again, rig, MEMBER)
     assert sum(f.reads for f in again) > 2 * len(again)
     assert np.array_equal([s.position for s in res.screws], [s.position for s in res0.screws])
+
+
+def test_head_level_is_the_densest_level_not_a_median_through_stray_tracks():
+    """Heads near -5 mm, two stray tracks between the levels, more face tracks near +4.5 (scene 4 night, arm).
+
+    The lower median landed on a stray track (-0.6 mm: every head and face track rejected).
+    """
+    trk = ScrewTracker(MEMBER)
+    heads = [-0.00535, -0.00509, -0.00507, -0.00506, -0.00497, -0.00495, -0.00485, -0.00475]
+    strays = [-0.00123, 0.00004]
+    face = [0.00376, 0.00392, 0.00413, 0.00459, 0.00465, 0.00465, 0.00475, 0.00498, 0.00498]
+    assert abs(trk._head_level(heads + strays + face) - float(np.median(heads))) < 1e-6
+    assert abs(trk._head_level(strays + face) - float(np.median(face))) < 1e-6  # no heads: the face's level
+
+
+class _GatedPoints(ScrewDetector):
+    """A detector that sees given 3D points and applies the real detector's stereo gate to them.
+
+    Heads ``heads`` (only ``early_head`` in frames 0 and 1: weak matches there) and member-face texture
+    points ``face``; each point whole in the left image is a candidate; one the right image sees is kept only
+    if its height lies in the gate ``detect`` was given (the wide 8.5 mm one around the nominal plane without
+    a plane, else 5 mm below and half a board above it), as ``ScrewDetector`` does; one the right image does
+    not see is a left-only candidate.
+    """
+
+    def __init__(self, rig, heads, face, early_head):
+        super().__init__()
+        self.rig, self.heads, self.face, self.early_head = rig, heads, face, early_head
+        self.gates: list[float | None] = []
+
+    def detect(self, gray, camera, T, member, right_gray=None, rig=None, predicted_base=None,
+               plane_offset_m=None, index=0):
+        from screwsight.screws.detect import FrameDetections, backproject_to_plane
+
+        fd = FrameDetections(index, "ours")
+        if camera is not self.rig.left:
+            return fd  # the sweeps' right-image detections: none here
+        self.gates.append(plane_offset_m)
+        R = MEMBER.R_base_member()
+        origin = MEMBER.point - 0.0095 * R[:, 2]
+        pts = list(self.face) + ([self.heads[self.early_head]] if index < 2 else list(self.heads))
+        T_br = T @ invert_transform(self.rig.T_right_left)
+        for p in pts:
+            uv = camera.project((invert_transform(T) @ np.append(p, 1))[:3][None])[0]
+            uvr = self.rig.right.project((invert_transform(T_br) @ np.append(p, 1))[:3][None])[0]
+            if not (10 <= uv[0] <= camera.width - 10 and 10 <= uv[1] <= camera.height - 10):
+                continue
+            seen_right = right_gray is not None and 10 <= uvr[0] <= camera.width - 10
+            p_base = backproject_to_plane(camera, T, uv[None], origin, R[:, 2])[0]
+            if seen_right:
+                dh = float((p - origin) @ R[:, 2]) - (plane_offset_m or 0.0)
+                gate = 0.0085 if plane_offset_m is None else 0.005
+                top = gate if plane_offset_m is None else min(gate, 0.00475)
+                if not -gate <= dh <= top:
+                    continue  # seen in the right image off the gate: not a head on the plane
+            fd.candidates.append(Candidate(float(uv[0]), float(uv[1]), 0.75, True, p_base, seen_right,
+                                           0.8 if seen_right else None, "dark_ground", False,
+                                           p if seen_right else None))
+        return fd
+
+
+def test_a_level_that_may_be_the_face_keeps_the_wide_gate_until_the_heads_are_found(rig):
+    """The arm's flight of scene 4 at night, 10/m, the locator 4.8 mm high: heads at -4.8 mm, the face at +4.7.
+
+    After frame 1 the tracks were one head and two face points: the level +4.7 mm (below the half-board veto)
+    narrowed the gate onto the face, no head was confirmed again and the map was the face's texture. The
+    level may be the face's with the heads a board below inside the initial gate: the gate stays wide.
+    """
+    z = MEMBER.R_base_member()[:, 2]
+    heads = screw_positions_along(MEMBER, np.arange(-0.33, 0.34, 0.11)) - 0.0048 * z
+    face = [MEMBER.point + [s, y, 0.0] - 0.0048 * z for s, y in [(-0.25, 0.006), (-0.17, -0.007)]]
+    det = _GatedPoints(rig, heads, face, early_head=1)
+    blank = np.zeros((rig.left.height, rig.left.width), np.uint8)
+    frames = [_Frame(k, _up(x), blank, blank) for k, x in enumerate(np.arange(-0.3, 0.301, 0.1))]
+    res = map_pass(frames, rig, MEMBER, detector=det)
+    P = np.array([s.position for s in res.screws]).reshape(-1, 3)
+    d = np.linalg.norm(P[:, None] - heads[None], axis=2)
+    assert len(P) and d.min(axis=1).max() < 1e-4  # heads only: no face point
+    # every head found in two frames, once (the first is in view of frames 0 and 1 only, missed there)
+    assert sorted(d.argmin(axis=1).tolist()) == list(range(1, len(heads)))
+    assert det.gates[2] is None  # after frame 1 the level was +4.7 mm: the wide gate
+    assert det.gates[-1] == pytest.approx(-0.0048, abs=1e-6)  # the heads found: the gate on them
+
+
+@pytest.mark.parametrize("level_m, trusted", [(0.0008, True), (-0.004, True), (0.0012, False), (0.003, False)])
+def test_gate_level_at_least_a_board_minus_the_initial_gate_up_is_not_trusted(rig, level_m, trusted):
+    """A level >= 9.5 - 8.5 = 1 mm above the nominal plane may be the face with the heads inside the initial gate."""
+    trk = ScrewTracker(MEMBER)
+    z = MEMBER.R_base_member()[:, 2]
+    heads = screw_positions_along(MEMBER, [-0.05, 0.0, 0.05])
+    for k, x in enumerate([0.0, 0.02]):
+        T = _up(x)
+        fds = [_view(rig, T, p, p_stereo=p + level_m * z, index=k) for p in heads]
+        fd = fds[0]
+        fd.candidates = [c for f in fds for c in f.candidates]
+        trk.update(fd, rig.left, T)
+    assert trk.running_plane_offset() == pytest.approx(level_m, abs=1e-6)
+    assert trk.gate_plane_offset() == (pytest.approx(level_m, abs=1e-6) if trusted else None)
+
+
+def test_without_a_trusted_plane_a_track_is_predicted_from_its_own_stereo_point(rig):
+    """Scene 2 at night, locator 6.3 mm high: a head seen in frame 0, predicted on the nominal plane 4 px off in frame 1."""
+    trk = ScrewTracker(MEMBER)
+    z = MEMBER.R_base_member()[:, 2]
+    p = screw_positions_along(MEMBER, [0.15])[0] - 0.0065 * z
+    T0, T1 = _up(0.0), _up(0.1)
+    trk.update(_view(rig, T0, p, p_stereo=p), rig.left, T0)
+    assert trk.gate_plane_offset() is None
+    (q,) = trk.predicted_points(rig.left, T1)
+    # where the head's ray from frame 1 meets the nominal plane (the detector's strip)
+    c = T1[:3, 3]
+    origin = MEMBER.point - 0.0095 * z
+    want = c + ((origin - c) @ z) / ((p - c) @ z) * (p - c)
+    assert np.linalg.norm(q - want) < 1e-6
+    uv = rig.left.project((invert_transform(T1) @ np.append(q, 1))[:3][None])[0]
+    uv_true = rig.left.project((invert_transform(T1) @ np.append(p, 1))[:3][None])[0]
+    assert np.hypot(*(uv - uv_true)) < 0.01

@@ -69,9 +69,18 @@ __all__ = [
     "ScrewDetector",
     "backproject_to_plane",
     "METHODS",
+    "INITIAL_HEIGHT_GATE_M",
 ]
 
 METHODS = ("paper", "ours")
+
+#: The stereo gate around the nominal head plane before a pass has measured
+#: the plane (:class:`ScrewDetector`'s ``initial_height_gate_m``): the locator's
+#: height error the pass can absorb. The fusion needs it too: a measured level
+#: that may be the member face's texture with the heads one board below it
+#: still inside this gate must not narrow the gate
+#: (:meth:`screwsight.screws.fusion.ScrewTracker.gate_plane_offset`).
+INITIAL_HEIGHT_GATE_M = 0.0085
 
 
 @dataclass
@@ -669,7 +678,7 @@ class ScrewDetector:
         predicted_threshold: float = 0.45,
         right_threshold: float = 0.5,
         height_gate_m: float = 0.005,
-        initial_height_gate_m: float = 0.0085,
+        initial_height_gate_m: float = INITIAL_HEIGHT_GATE_M,
         lateral_margin_m: float = 0.004,
         mono_threshold: float = 0.68,
         mono_predicted_threshold: float = 0.66,

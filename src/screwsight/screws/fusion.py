@@ -49,7 +49,7 @@ import numpy as np
 
 from ..member import MemberEstimate
 from ..transforms import invert_transform, make_transform, transform_points
-from .detect import Candidate, FrameDetections
+from .detect import INITIAL_HEIGHT_GATE_M, Candidate, FrameDetections
 from .strip import BOARD_THICKNESS_M
 
 __all__ = ["Observation", "Track", "MappedScrew", "ScrewTracker"]
@@ -272,6 +272,10 @@ class ScrewTracker:
         it to count as a right view (:meth:`add_right_views`). One frame's
         stereo pair places a head to ~0.4 mm (0.7 px at 290 mm); on scenes
         1-6 the true one-view screws were found within 0.7 px.
+    initial_height_gate_m : float
+        The detector's stereo gate around the nominal plane before the plane
+        is measured (``ScrewDetector.initial_height_gate_m``): how far from
+        the nominal plane the heads may lie (:meth:`gate_plane_offset`).
 
     Attributes
     ----------
@@ -287,7 +291,8 @@ class ScrewTracker:
                  stereo_height_gate_m: float = 0.002, single_min_ncc: float = 0.7,
                  single_min_right_ncc: float = 0.7, single_height_gate_m: float = 0.0015,
                  look_back_min_right_ncc: float = 0.7, look_back_max_misses: int = 2,
-                 min_mono_travel_m: float = 0.019, right_view_gate_px: float = 2.0) -> None:
+                 min_mono_travel_m: float = 0.019, right_view_gate_px: float = 2.0,
+                 initial_height_gate_m: float = INITIAL_HEIGHT_GATE_M) -> None:
         self.member = MemberEstimate.from_any(member)
         self.R = self.member.R_base_member()
         self.gate_px = float(gate_px)
@@ -315,6 +320,7 @@ class ScrewTracker:
         self.min_mono_travel_m = float(min_mono_travel_m)
         self.look_back_max_misses = int(look_back_max_misses)
         self.right_view_gate_px = float(right_view_gate_px)
+        self.initial_height_gate_m = float(initial_height_gate_m)
 
     def predicted_points(self, camera: object, T_base_camera: np.ndarray) -> np.ndarray:
         """(P, 3) where the tracks (>= ``min_predict_views`` views) meet the nominal head plane seen from a frame, ``base``.
@@ -322,8 +328,7 @@ class ScrewTracker:
         The detector's strip samples the nominal head plane; a head on the
         measured plane (``running_plane_offset`` away, up to 7 mm with the
         locator's height error) appears there where its ray from this
-        frame's camera meets the nominal plane. Without a measured plane the
-        tracks' nominal-plane positions.
+        frame's camera meets the nominal plane (:meth:`detector_points`).
         """
         self._camera = camera
         tracks = [t for t in self.tracks if t.position is not None and t.views >= self.min_predict_views]
@@ -332,13 +337,12 @@ class ScrewTracker:
     def detector_points(self, tracks: list[Track], T_base_camera: np.ndarray) -> np.ndarray:
         """(P, 3) the tracks' heads where the detector's strip (the nominal head plane) shows them from a camera, ``base``.
 
-        Each track's point on the measured plane, moved along its viewing ray
-        from ``T_base_camera``'s centre to the nominal plane; the tracks'
-        nominal-plane positions while the plane is not measured.
+        Each track's expected head (:meth:`_predicted_positions`), moved
+        along its viewing ray from ``T_base_camera``'s centre to the nominal
+        plane.
         """
-        offset = self.running_plane_offset()
-        pts = self._plane_positions(tracks, offset)
-        if not len(pts) or offset is None:
+        pts = self._predicted_positions(tracks)
+        if not len(pts):
             return pts
         # Where each point's viewing ray (camera centre -> point: the pixel it
         # images, through any lens) meets the nominal plane.
@@ -349,6 +353,33 @@ class ScrewTracker:
             lam = ((self.head_origin - c) @ n) / (d @ n)
         q = c + lam[:, None] * d
         return np.where((lam > 0)[:, None] & np.isfinite(q), q, pts)
+
+    def _predicted_positions(self, tracks: list[Track]) -> np.ndarray:
+        """(N, 3) where the tracks' heads are expected, ``base`` (the predictions into other frames).
+
+        On the measured head plane (:meth:`_plane_positions`) once the pass
+        has a level it trusts (:meth:`gate_plane_offset`). Before that, or
+        while the level may be the face's: a track's own triangulated point
+        (the median of its stereo views: the head's height to ~0.4 mm) where
+        it has one, else its nominal-plane position. The nominal plane
+        carries the locator's height error, and the level that may be the
+        face's is a board above the heads if it is: a head predicted on
+        either lands a few px off in the next frame, outside the bank's
+        +-1 px search around a predicted seed (scene 2 at night, flown by the
+        arm, locator 6.3 mm high: a head seen in frame 0 was predicted 4 px
+        off in frame 1 and 11 px off in frame 2, and the face's texture 15
+        px beside it was found instead; at the pass start of scene 4 at
+        night a left-only head predicted on the face's level was found
+        unpredicted at NCC 0.663, below the left-only 0.68).
+        """
+        level = self.gate_plane_offset()
+        if level is not None:
+            return self._plane_positions(tracks, level)
+        out = []
+        for t in tracks:
+            st = [o.candidate.p_stereo for o in t.observations if o.candidate.p_stereo is not None]
+            out.append(np.median(np.asarray(st, float).reshape(-1, 3), axis=0) if st else t.position)
+        return np.array(out, dtype=float).reshape(-1, 3)
 
     def _plane_positions(self, tracks: list[Track], offset_m: float | None) -> np.ndarray:
         """(N, 3) tracks' positions on the head plane ``offset_m`` above the nominal one (nominal if None).
@@ -409,7 +440,7 @@ class ScrewTracker:
         if not tracks:
             return np.zeros((0, 2)), np.zeros(0, dtype=bool)
         p_cam = transform_points(invert_transform(np.asarray(T_base_camera, float)),
-                                 self._plane_positions(tracks, self.running_plane_offset()))
+                                 self._predicted_positions(tracks))
         pred = camera.project(p_cam, distort=True)
         e = self.edge_margin_px
         with np.errstate(invalid="ignore"):
@@ -606,6 +637,33 @@ class ScrewTracker:
         self._plane_offset_memo = (key, level)
         return level
 
+    def gate_plane_offset(self) -> float | None:
+        """The head level to centre the detector's stereo gate on (its ``plane_offset_m``), or None.
+
+        :meth:`running_plane_offset`, except a level that may be the member
+        face's texture: one at least ``board_thickness_m -
+        initial_height_gate_m`` (1 mm) above the nominal plane. Were it the
+        face, the heads would lie one board thickness below it, still inside
+        the detector's initial gate, where the measured plane's narrow gate
+        (5 mm below it) would reject every one of them: the evidence that
+        tells the two levels apart (:meth:`_head_level`: two tracks one
+        board below) could then never come. So the gate stays the wide one
+        around the nominal plane, which holds both levels, until the heads'
+        level is found below it. (The arm's flight of scene 4 at night, 10
+        images per metre, locator 4.8 mm high: after frame 1 the tracks were
+        one head at -5.1 mm and two face tracks at +4.3 and +4.7; the level
+        +4.5 mm, below the half-board veto, narrowed the gate onto the face,
+        no head was stereo-confirmed again and the pass mapped 15 screws on
+        the face, none true. Flown straight, frame 1 happened to give two
+        heads first.) A level below 1 mm is the heads' (were it the face,
+        the heads would be beyond the initial gate, lost anyway), and the
+        narrow gate then keeps the face, a board above, out.
+        """
+        level = self.running_plane_offset()
+        if level is not None and level >= self.board_thickness_m - self.initial_height_gate_m:
+            return None
+        return level
+
     def _head_level(self, hs: list[float]) -> float:
         """The heads' level among per-track stereo heights (m above the nominal plane).
 
@@ -614,17 +672,24 @@ class ScrewTracker:
         heads. When the locator's line is a few mm high the face comes
         within the detector's initial gate, and a plain median can lock onto
         the face (scene 3, afternoon: the pass then mapped 18 screws on the
-        face, none true). So: the lower median of the tracks; if at least
-        two tracks lie one board thickness below it (+-3 mm), the heads are
-        there; the level is the median of that cluster (else of the tracks
-        within 3 mm of the lower median).
+        face, none true). So: the densest level of the tracks (the height
+        with the most tracks within 3 mm of it; the lower one of a tie),
+        which is the heads' or the face's; if at least two tracks lie one
+        board thickness below it (+-3 mm), the heads are there; the level is
+        the median of that cluster (else of the tracks within 3 mm of the
+        densest level).
         """
         h = np.sort(np.asarray(hs, dtype=float))
-        # The lower median is always one of the tracks' heights: with heads and
-        # face tracks evenly split, the plain median falls in the 9.5 mm gap
-        # between the two levels and matches neither (scene 5 night, 10/m: 9 and
-        # 9 tracks, plane +1.2 mm, every head rejected).
-        m = float(h[(len(h) - 1) // 2])
+        # The densest level, not a median: with heads and face tracks evenly
+        # split the plain median fell in the 9.5 mm gap between the two levels
+        # (scene 5 night, 10/m: 9 and 9 tracks, plane +1.2 mm, every head
+        # rejected), and the lower median lands on a stray track between them
+        # (the arm's flight of scene 4 at night, 10/m: 8 heads near -5 mm, 2
+        # stray tracks at -1.2 and 0.0, 9 face tracks near +4.5: the level
+        # -0.6 mm, every head rejected). The 3 mm windows are wide against a
+        # head's stereo scatter (~0.4 mm) and short of the board.
+        support = np.sum(np.abs(h[:, None] - h[None, :]) <= 0.003, axis=1)
+        m = float(h[int(np.argmax(support))])
         low = h[np.abs(h - (m - self.board_thickness_m)) <= 0.003]
         level = low if len(low) >= 2 else h[np.abs(h - m) <= 0.003]
         return float(np.clip(np.median(level), -0.01, 0.01))

@@ -154,7 +154,7 @@ def map_pass(
                                     "used": True})
             pred = trk.predicted_points(rig.left, T) if use_prediction else None
             fd = det.detect(left, rig.left, T, m, right_gray=right, rig=rig, predicted_base=pred,
-                            plane_offset_m=trk.running_plane_offset(), index=idx)
+                            plane_offset_m=trk.gate_plane_offset(), index=idx)
         trk.update(fd, rig.left, T)
         res.frames.append(fd)
         res.poses[idx] = T
@@ -308,7 +308,7 @@ def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetect
     refines the position predicted into frame k - 1. The found views are
     added to their frame's detections.
     """
-    plane = trk.running_plane_offset()
+    plane = trk.gate_plane_offset()
     for f, T, fd, has_right in reversed(used):
         targets = trk.look_back_targets(fd.index, rig.left, T)
         if not targets:
@@ -334,7 +334,7 @@ def _right_views(used: list, rig: object, member: MemberEstimate, det: ScrewDete
     (:meth:`ScrewTracker.add_right_views`), which lets the one-view rule take
     a left match below its NCC threshold.
     """
-    plane = trk.running_plane_offset()
+    plane = trk.gate_plane_offset()
     T_left_right = invert_transform(rig.T_right_left)
     for f, T, fd, has_right in reversed(used):
         if not has_right:

@@ -615,7 +615,8 @@ class ScrewDetector:
         pass mapped nothing), so 8.5 mm; the face's texture may then come in
         before the plane is measured, and
         :meth:`ScrewTracker.running_plane_offset` tells the levels apart
-        (the heads are the lower of two levels 9.5 mm apart). Once the plane
+        (the heads are the lower of two levels 9.5 mm apart; a level that
+        may be the face is not passed here, :meth:`ScrewTracker.gate_plane_offset`). Once the plane
         is measured the gate stops halfway toward the face
         (``board_thickness_m / 2`` above its centre).
     lateral_margin_m : float

@@ -449,9 +449,19 @@ def test_head_level_is_the_heads_whatever_the_split_with_the_face(n_heads, n_fac
     assert abs(level - (-0.0033)) < 5e-4
 
 
-@pytest.mark.parametrize("level_m, expected", [(0.003, 0.003), (-0.004, -0.004), (0.007, None)])
-def test_running_plane_above_half_a_board_is_not_trusted(rig, level_m, expected):
-    """A level > board/2 above the nominal plane may be the face's texture: the detector keeps its wide gate."""
+@pytest.mark.parametrize("level_m, running, gate", [
+    (0.003, 0.003, None),       # may be the face, the heads 6.5 mm below (inside the initial gate)
+    (-0.004, -0.004, -0.004),
+    (0.007, None, None),        # above half a board: not even the running plane
+    (0.0008, 0.0008, 0.0008),   # below 9.5 - 8.5 = 1 mm: were it the face, the heads would be out of the gate
+    (0.0012, 0.0012, None),
+])
+def test_running_plane_above_half_a_board_is_not_trusted(rig, level_m, running, gate):
+    """A level > board/2 above the nominal plane may be the face's texture: the detector keeps its wide gate.
+
+    So does a level >= 1 mm up (``gate_plane_offset``): were it the face, the heads a board below it would
+    still be inside the initial 8.5 mm gate, and the narrow gate around the face would reject them.
+    """
     trk = ScrewTracker(MEMBER)
     z = MEMBER.R_base_member()[:, 2]
     heads = screw_positions_along(MEMBER, [-0.05, 0.0, 0.05])
@@ -461,11 +471,8 @@ def test_running_plane_above_half_a_board_is_not_trusted(rig, level_m, expected)
         fd = fds[0]
         fd.candidates = [c for f in fds for c in f.candidates]
         trk.update(fd, rig.left, T)
-    got = trk.running_plane_offset()
-    if expected is None:
-        assert got is None
-    else:
-        assert got == pytest.approx(expected, abs=1e-6)
+    for got, want in ((trk.running_plane_offset(), running), (trk.gate_plane_offset(), gate)):
+        assert got is None if want is None else got == pytest.approx(want, abs=1e-6)
 
 
 def test_running_plane_follows_each_new_view(rig):
@@ -598,22 +605,6 @@ def test_a_level_that_may_be_the_face_keeps_the_wide_gate_until_the_heads_are_fo
     assert sorted(d.argmin(axis=1).tolist()) == list(range(1, len(heads)))
     assert det.gates[2] is None  # after frame 1 the level was +4.7 mm: the wide gate
     assert det.gates[-1] == pytest.approx(-0.0048, abs=1e-6)  # the heads found: the gate on them
-
-
-@pytest.mark.parametrize("level_m, trusted", [(0.0008, True), (-0.004, True), (0.0012, False), (0.003, False)])
-def test_gate_level_at_least_a_board_minus_the_initial_gate_up_is_not_trusted(rig, level_m, trusted):
-    """A level >= 9.5 - 8.5 = 1 mm above the nominal plane may be the face with the heads inside the initial gate."""
-    trk = ScrewTracker(MEMBER)
-    z = MEMBER.R_base_member()[:, 2]
-    heads = screw_positions_along(MEMBER, [-0.05, 0.0, 0.05])
-    for k, x in enumerate([0.0, 0.02]):
-        T = _up(x)
-        fds = [_view(rig, T, p, p_stereo=p + level_m * z, index=k) for p in heads]
-        fd = fds[0]
-        fd.candidates = [c for f in fds for c in f.candidates]
-        trk.update(fd, rig.left, T)
-    assert trk.running_plane_offset() == pytest.approx(level_m, abs=1e-6)
-    assert trk.gate_plane_offset() == (pytest.approx(level_m, abs=1e-6) if trusted else None)
 
 
 def test_without_a_trusted_plane_a_track_is_predicted_from_its_own_stereo_point(rig):

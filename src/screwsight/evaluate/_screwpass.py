@@ -49,9 +49,10 @@ def common_arguments(parser, ipm_default: str) -> None:
                         help="comma-separated scene seeds ('default' or integers), default: default")
     parser.add_argument("--images-per-m", default=ipm_default, help=f"comma-separated (default {ipm_default})")
     parser.add_argument("--length", type=float, default=1.0, help="pass length, m (default 1.0, the paper's)")
-    parser.add_argument("--flight", choices=("arm", "straight"), default="straight",
-                        help="the pass: 'arm' flies the PA-10 along the detectors' member line (the closed loop: "
-                             "its IK, reach and servo error); 'straight' the ideal pass under the true member")
+    parser.add_argument("--flight", choices=("arm", "straight"), default="arm",
+                        help="the pass: 'arm' (default) flies the PA-10 along the detectors' member line (the "
+                             "closed loop: its IK, reach and servo error); 'straight' the ideal pass under the "
+                             "true member (the figures of the sessions before 21 Dec 2026)")
     parser.add_argument("--member", choices=("locate", "gt"), default="locate",
                         help="member line for the detectors: the locator's estimate (default; the truth if it "
                              "finds none) or the ground truth")

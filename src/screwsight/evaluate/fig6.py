@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         ax.set_ylabel("correlation")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("Fig. 6 in the simulator; member: " + sources_label(sources), fontsize=9)
+    fig.suptitle(f"Fig. 6 in the simulator ({args.flight} flight); member: " + sources_label(sources), fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)

@@ -76,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
                                  "err_p95_mm": mp["error_p95_mm"],
                                  "errors_mm": " ".join(f"{e:.3f}" for e in mp["errors_mm"].values()),
                                  "detect_ms_median": float(np.median(r.detect_seconds) * 1e3),
-                                 "member": source, **_member_error(member, sim.member_gt)})
+                                 "member": source, "flight": args.flight,
+                                 **_member_error(member, sim.member_gt)})
             sim.close()
     keys = list(rows[0].keys())
     bar.finish()
@@ -84,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         ",".join(_fmt(r[k]) for k in keys) for r in rows]) + "\n")
     summary = _summary(rows, lightings, rates)
     atomic_write_text(out / "fig7_summary.md", summary)
-    _plot(rows, lightings, rates, out / "fig7.png", sources)
+    _plot(rows, lightings, rates, out / "fig7.png", sources, args.flight)
     print(summary)
     print(f"member line: {'; '.join(sorted(sources))}")
     print(f"wrote {out / 'fig7.csv'}, {out / 'fig7.png'}, {out / 'fig7_summary.md'}")
@@ -155,7 +156,7 @@ def _summary(rows, lightings, rates) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plot(rows, lightings, rates, path, sources) -> None:
+def _plot(rows, lightings, rates, path, sources, flight: str) -> None:
     from ._screwpass import sources_label
 
     import io
@@ -184,8 +185,8 @@ def _plot(rows, lightings, rates, path, sources) -> None:
         ax.set_xlabel("images per metre")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Fig. 7 in the simulator: paper (dashed) vs ours (solid); member: " + sources_label(sources),
-                 fontsize=9)
+    fig.suptitle(f"Fig. 7 in the simulator ({flight} flight): paper (dashed) vs ours (solid); member: "
+                 + sources_label(sources), fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)

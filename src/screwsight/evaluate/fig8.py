@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_ylabel("detections")
     axes[1].legend(fontsize=8)
-    fig.suptitle(f"Fig. 8 in the simulator; member: {sources_label([src])}", fontsize=9)
+    fig.suptitle(f"Fig. 8 in the simulator ({args.flight} flight); member: {sources_label([src])}", fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)

@@ -1,13 +1,15 @@
 """Shared machinery of the Fig. 6-8 experiments: simulated passes, both detectors, the member.
 
-A pass is flown in the simulator under a ground-truth joist with
-:func:`screwsight.sim.poses.pass_poses` (straight, camera looking up, 0.3 m
-below the face, N images per metre over ``length_m``), the way the planner's
-closed loop flies it; the closed loop itself (issue 5's pipeline) is not used
-here, so the experiments do not depend on the arm. The member line given to
-the detectors is the LGS locator's estimate on a teach frame 1 m below the
-member when the locator finds it, else the ground-truth member; every output
-says which.
+A pass of ``length_m`` at N images per metre, centred under the middle of the
+scene's central joist, camera looking up 0.3 m below the face, flown one of two
+ways (:meth:`PassSimulator.poses`): ``arm`` (the default of the commands), the
+closed loop's flight: the PA-10's planned pass along the member line the
+detectors are given, through its IK and reach, with a seeded servo error, as
+:func:`screwsight.pipeline.run_closed_loop` flies it; or ``straight``, the
+ideal pass under the true member (:func:`screwsight.sim.poses.pass_poses`).
+The member line given to the detectors is the LGS locator's estimate on a
+teach frame 1 m below the member when the locator finds it, else the
+ground-truth member; every output says which.
 """
 
 from __future__ import annotations

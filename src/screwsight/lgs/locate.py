@@ -49,16 +49,22 @@ DEPTH_RANGE_M = (0.25, 4.0)
 MAX_CLIPPED_FRAC = 0.95
 
 
+def saturated_fraction(gray: np.ndarray) -> float:
+    """Fraction of saturated (>= 250) pixels of an 8-bit grey image (the pass's screw mapping checks only this)."""
+    import cv2
+
+    return cv2.countNonZero(cv2.inRange(gray, 250, 255)) / max(int(gray.size), 1)
+
+
 def clipped_fractions(gray: np.ndarray) -> tuple[float, float]:
     """Fractions of saturated (>= 250) and of black (<= 5) pixels of an 8-bit grey image.
 
-    The check of a frame too over- or under-exposed to use, shared by the
-    locator (:data:`MAX_CLIPPED_FRAC`) and the pass's screw mapping.
+    The locator's check of a frame too over- or under-exposed to use
+    (:data:`MAX_CLIPPED_FRAC`).
     """
     import cv2
 
-    n = max(int(gray.size), 1)
-    return (cv2.countNonZero(cv2.inRange(gray, 250, 255)) / n, cv2.countNonZero(cv2.inRange(gray, 0, 5)) / n)
+    return saturated_fraction(gray), cv2.countNonZero(cv2.inRange(gray, 0, 5)) / max(int(gray.size), 1)
 
 
 @dataclass

@@ -136,7 +136,8 @@ def map_pass(
         raise ValueError(f"method {method!r}: expected one of {', '.join(METHODS)}")
     m = MemberEstimate.from_any(member)
     det = detector or ScrewDetector(head_diameter_m=head_diameter_m)
-    trk = tracker or ScrewTracker(m)
+    # The tracker's rule for a level that may be the face's needs the detector's initial gate: one value.
+    trk = tracker or ScrewTracker(m, initial_height_gate_m=det.initial_height_gate_m)
     res = PassResult(method, m, tracker=trk)
     used = []  # (frame, pose, its FrameDetections, right image readable) for the look-back
     sweeps = method == "ours" and use_prediction and look_back

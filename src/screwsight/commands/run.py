@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         "locate": loc_info,
         "method": args.method,
         "frames": [{"index": fd.index, "candidates": [c.to_dict() for c in fd.candidates],
-                    "rejected": len(fd.outside), "max_corr": None if not np.isfinite(fd.max_corr) else fd.max_corr,
+                    "rejected": len(fd.outside), "max_corr": fd.max_corr,
                     "detect_ms": round(fd.seconds * 1e3, 3)} for fd in res.frames],
         "screws": [s.to_dict() for s in res.screws],
         "coverage": res.coverage_json(),

@@ -188,7 +188,8 @@ def test_yaml_round_trip_property(tmp_path: Path, w, h, f, skew, c, D, rvec, Pta
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
-    w=st.integers(16, 5000), ratio=st.floats(0.5, 1.0), fov=st.floats(2.0, 70.0), aspect=st.floats(0.9, 1.1),
+    # fov over the width from 3 deg: the height's (>= 0.5 of the width, fy up to 1.1 fx) stays over the 1 deg bound
+    w=st.integers(16, 5000), ratio=st.floats(0.5, 1.0), fov=st.floats(3.0, 70.0), aspect=st.floats(0.9, 1.1),
     skew=st.floats(-1.0, 1.0), c=st.tuples(st.floats(0.3, 0.7), st.floats(0.3, 0.7)),
     D=st.lists(st.floats(-0.02, 0.02), min_size=5, max_size=5), rvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
     name=_names,

@@ -237,6 +237,13 @@ def test_cli_imports_a_bare_mcap_and_writes_a_report(plain_bag, tmp_path, capsys
         (["--left-topic", "/stereo/left/image_raw", "--right-topic", "/stereo/right/image_raw",
           "--camera-frame", "flange"],
          r"camera frame 'flange' is not named as an optical frame .*--camera-axes body"),
+        # nanosecond stamps are int64: inf, NaN or 1e30 s used to be an OverflowError traceback
+        (["--left-topic", "/stereo/left/image_raw", "--right-topic", "/stereo/right/image_raw",
+          "--pair-tolerance", "inf"], r"--pair-tolerance: must be a finite number \(got inf\)"),
+        (["--left-topic", "/stereo/left/image_raw", "--right-topic", "/stereo/right/image_raw",
+          "--time-offset", "nan"], r"--time-offset: must be a finite number \(got nan\)"),
+        (["--left-topic", "/stereo/left/image_raw", "--right-topic", "/stereo/right/image_raw",
+          "--time-offset=-1e30"], r"--time-offset: must be >= -4.6\d*e\+09 s \(got -1e\+30\)"),
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(plain_bag, tmp_path, capsys, args, pattern):
@@ -433,3 +440,23 @@ def test_cli_list_shows_topics_and_tf_tree(hard_bag, capsys):
     assert re.search(r"link1 -> flange  \d+ samples, .* \(3[67]\.\d Hz\)", out)
     rc, out, err = _cli(capsys, "import-bag", str(path), "--left-topic", "/x")
     assert rc == 2 and "--right-topic and --out required (see the bag's topics with --list)" in err
+
+
+@pytest.mark.parametrize("kwargs,pattern", [
+    ({"pair_tolerance_s": float("inf")}, r"pair tolerance inf s: must be a finite number >= 0"),
+    ({"time_offset_s": float("nan")}, r"time offset nan s: must be a finite number within"),
+    ({"time_offset_s": 1e10}, r"time offset 10000000000.0 s: must be a finite number within \+-4.6\d*e\+09 s"),
+])
+def test_pairing_times_out_of_int64_nanoseconds_are_refused(plain_bag, tmp_path, kwargs, pattern):
+    with pytest.raises(BagError, match=pattern):
+        import_bag(plain_bag, tmp_path / "rec", left_topic="/stereo/left/image_raw",
+                   right_topic="/stereo/right/image_raw", **kwargs)
+    assert not (tmp_path / "rec").exists()
+
+
+def test_a_clock_offset_of_decades_is_looked_up_not_overflowed(plain_bag, tmp_path):
+    # a camera stamping in boot time against a robot in epoch time: an offset of decades (1.7e9 s) is
+    # applied (here it points before the TF, so no pair has a pose), not an OverflowError
+    with pytest.raises(BagError, match=r"no stereo pair has both images and a TF pose; .*no TF at 65000000\.0"):
+        import_bag(plain_bag, tmp_path / "rec", left_topic="/stereo/left/image_raw",
+                   right_topic="/stereo/right/image_raw", time_offset_s=-1.7e9)

@@ -25,6 +25,7 @@ written.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -39,6 +40,9 @@ from ..transforms import make_transform
 from ._common import ROLE_TOPIC, BagError, fmt_stamp, is_ros1_path, ns_to_s, stamp_ns, typestore_for
 from .images import check_encoding, image_from_msg
 from .tf import R_BODY_OPTICAL, TFBuffer, is_optical_frame_name
+
+#: The largest ``time_offset_s``: 2**62 ns, so that stamps plus offset stay int64 nanoseconds.
+MAX_TIME_OFFSET_S = 2.0**62 / 1e9
 
 __all__ = ["import_bag", "ImportReport", "open_bag", "pair_stamps", "describe_bag", "CAMERA_AXES"]
 
@@ -404,8 +408,11 @@ def import_bag(
     bag = _bag_name(paths)  # for messages
     if camera_axes not in CAMERA_AXES:
         raise BagError(f"camera axes {camera_axes!r}: expected one of {', '.join(CAMERA_AXES)}")
-    if not pair_tolerance_s >= 0:
-        raise BagError(f"pair tolerance {pair_tolerance_s!r} s: must be >= 0")
+    # Finite and within int64 nanoseconds (a clock offset may be decades: boot time against epoch).
+    if not (pair_tolerance_s >= 0 and math.isfinite(pair_tolerance_s)):
+        raise BagError(f"pair tolerance {pair_tolerance_s!r} s: must be a finite number >= 0")
+    if not abs(time_offset_s) <= MAX_TIME_OFFSET_S:
+        raise BagError(f"time offset {time_offset_s!r} s: must be a finite number within +-{MAX_TIME_OFFSET_S:g} s")
     report = ImportReport(bag=str(bag), out=str(out), base_frame=base_frame.lstrip("/"))
     reader = open_bag(paths)
     try:

@@ -55,8 +55,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..bags import BagError, describe_bag, import_bag
+    from ..bags.importer import MAX_TIME_OFFSET_S
     from ..fileio import atomic_write_json
+    from ._args import check_number
 
+    check_number(args.pair_tolerance, "--pair-tolerance", ge=0, unit="s")
+    check_number(args.time_offset, "--time-offset", ge=-MAX_TIME_OFFSET_S, le=MAX_TIME_OFFSET_S, unit="s")
     if args.list:
         print(describe_bag(args.bag))
         return 0

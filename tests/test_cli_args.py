@@ -39,6 +39,11 @@ BAD_OPTIONS = [
     (["render", "--png", "x.png", "--lighting", "dusk"], "--lighting: lighting preset 'dusk'"),
     (["plan", "--member", "no.json", "--out", "p.json", "--lambda-range", "nan", "1"],
      "--lambda-range: must be a finite number"),
+    # checked before the teach frame is read and located (they named the library's offset_m, after it)
+    (["plan", "no_rec", "--out", "p.json", "--offset", "-0.3"], "--offset: must be > 0 m (got -0.3)"),
+    (["plan", "no_rec", "--out", "p.json", "--offset", "2.5"], "--offset: must be <= 2 m (got 2.5)"),
+    (["plan", "no_rec", "--out", "p.json", "--images-per-m", "4"], "--images-per-m: must be >= 5 (got 4)"),
+    (["plan", "no_rec", "--out", "p.json", "--images-per-m", "101"], "--images-per-m: must be <= 100 (got 101)"),
     (["calibrate", "--square", "2", "--left", "a", "--right", "b", "--out", "c"], "--square: must be <= 0.5 m (got 2)"),
     (["calibrate", "--square", "-0.025", "--left", "a", "--right", "b", "--out", "c"], "--square: must be > 0 m"),
 ]

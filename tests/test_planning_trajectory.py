@@ -268,6 +268,6 @@ def test_cli_plan(tmp_path, capsys):
     assert not (tmp_path / "far_plan.csv").exists()
 
     assert main(["plan", "--member", str(mj), "--images-per-m", "200", "--out", str(out)]) == 2
-    assert "images_per_m" in capsys.readouterr().err
+    assert "--images-per-m: must be <= 100" in capsys.readouterr().err
     assert main(["plan", "--member", str(tmp_path / "missing.json"), "--out", str(out)]) == 2
     assert "missing.json" in capsys.readouterr().err

@@ -56,14 +56,16 @@ def run(args: argparse.Namespace) -> int:
     from ..fileio import atomic_write_json, atomic_write_text
     from ..planning.ik import PA10Arm
     from ..member import NoMemberError, load_member_json
-    from ..planning.trajectory import OutOfReachError, plan_pass
+    from ..planning.trajectory import IMAGES_PER_M_RANGE, MAX_OFFSET_M, OutOfReachError, plan_pass
 
     from ._args import check_number
 
     if (args.rec is None) == (args.member is None):
         raise ScrewsightError("give either REC or --member JSON (exactly one)")
-    # --offset and --images-per-m are checked by the planner (PlanningError, its ranges);
-    # a NaN end of --lambda-range would plan "everything the arm reaches" silently.
+    # The planner's ranges, checked before the teach frame's locate; a NaN end of
+    # --lambda-range would plan "everything the arm reaches" silently.
+    check_number(args.offset, "--offset", gt=0, le=MAX_OFFSET_M, unit="m")
+    check_number(args.images_per_m, "--images-per-m", ge=IMAGES_PER_M_RANGE[0], le=IMAGES_PER_M_RANGE[1])
     for end in args.lambda_range or ():
         check_number(end, "--lambda-range", unit="m")
     json_path, csv_path = output_paths(args.out)

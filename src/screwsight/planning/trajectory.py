@@ -47,10 +47,13 @@ __all__ = [
     "PassPlan",
     "plan_pass",
     "IMAGES_PER_M_RANGE",
+    "MAX_OFFSET_M",
 ]
 
 #: Allowed images per metre (the paper's Fig. 7 spans 10..50).
 IMAGES_PER_M_RANGE = (5, 100)
+#: The largest camera-to-face offset, m: past it the arm would fly a pass it cannot see the screws from.
+MAX_OFFSET_M = 2.0
 
 # Bisection resolution of a workspace boundary along the pass, m.
 BOUNDARY_TOL_M = 1e-4
@@ -265,8 +268,8 @@ def _validate(offset_m: float, images_per_m: int) -> None:
     lo, hi = IMAGES_PER_M_RANGE
     if not isinstance(images_per_m, (int, np.integer)) or not lo <= images_per_m <= hi:
         raise PlanningError(f"images_per_m: {images_per_m!r} outside {lo}..{hi}")
-    if not (math.isfinite(offset_m) and 0.0 < offset_m <= 2.0):
-        raise PlanningError(f"offset_m: {offset_m!r} must be in (0, 2] m")
+    if not (math.isfinite(offset_m) and 0.0 < offset_m <= MAX_OFFSET_M):
+        raise PlanningError(f"offset_m: {offset_m!r} must be in (0, {MAX_OFFSET_M:g}] m")
 
 
 def plan_pass(

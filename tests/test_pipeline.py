@@ -121,6 +121,20 @@ def test_demo_report(world, tmp_path, capsys):
         assert rep["screws_mapped"] == len(result["screws"])
 
 
+def test_demo_refuses_to_write_its_report_into_a_recording(world, tmp_path, capsys):
+    from screwsight.cli import main
+
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    (rec / "frames.jsonl").write_text("")
+    (rec / "result.json").write_text("{}")  # the user's run result, which the demo would replace
+    assert main(["demo", "--out", str(rec)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{rec}: is a recording (frames.jsonl)" in err
+    assert sorted(p.name for p in rec.iterdir()) == ["frames.jsonl", "result.json"]
+    assert (rec / "result.json").read_text() == "{}"
+
+
 def test_no_member_found_means_no_motion(world, tmp_path):
     # The operator points the camera at the floor: no member in view. The loop stops after
     # the teach frame: no plan, no pass frames, the reason says why.

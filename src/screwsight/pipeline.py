@@ -385,12 +385,17 @@ def run_demo(
         0, or 3 when no member was located or it was out of reach.
     """
     from .cli import EXIT_NOT_FOUND
+    from .errors import OutputError
     from .fileio import atomic_write_json, atomic_write_text
-    from .recording import Recording
+    from .recording import FRAMES_FILE, Recording
     from .sim.scene import generate_scene
     from .sim.world import World
 
     out = Path(out_dir)
+    if (out / FRAMES_FILE).exists():
+        # Its result.json / plan.json would be replaced by the demo's: a report folder is not a recording.
+        raise OutputError(f"{out}: is a recording ({FRAMES_FILE}); the demo writes a report folder: "
+                          "give --out a new or report folder")
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     print(f"screwsight demo: default scene, morning light, PA-10-7C, {images_per_m} images/m, 300 mm offset",

@@ -28,7 +28,8 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -138,14 +139,18 @@ def _bag_name(paths: list[Path]) -> str:
     return str(paths[0]) if len(paths) == 1 else f"{paths[0]} (+{len(paths) - 1} more)"
 
 
-def open_bag(bag: BagPath | Sequence[BagPath]) -> Any:
-    """Open a bag with ``rosbags.highlevel.AnyReader`` (the caller closes it).
+@contextmanager
+def open_bag(bag: BagPath | Sequence[BagPath], notes: list[str] | None = None) -> Iterator[Any]:
+    """A bag opened with ``rosbags.highlevel.AnyReader`` for the time of a ``with`` block.
 
     ``bag`` is a ROS 1 ``.bag`` file (or several: a split recording), a
     rosbag2 folder (MCAP or SQLite3, with ``metadata.yaml``), or a bare
     ``.mcap`` / ``.db3`` file. Bags carry their message definitions; for those
     that do not (old SQLite3 bags) the reader falls back to ROS 1 Noetic's or
-    ROS 2 Humble's standard messages.
+    ROS 2 Humble's standard messages. A bare ``.mcap`` file that ends before
+    its footer (the recorder stopped before closing it) is read from a
+    recovered copy of its complete records (:mod:`screwsight.bags.recover`),
+    and a line saying so is appended to ``notes``.
 
     Raises
     ------
@@ -154,20 +159,49 @@ def open_bag(bag: BagPath | Sequence[BagPath]) -> Any:
     """
     from rosbags.highlevel import AnyReader, AnyReaderError
 
+    from .recover import readable_bag_paths
+
     paths = _bag_paths(bag)
     for path in paths:
         if not path.exists():
             raise BagError(f"{path}: no such bag (a .bag file, a rosbag2 folder, or a .mcap/.db3 file)")
     kind = "ros1" if is_ros1_path(paths[0]) else "humble"
     name = _bag_name(paths)
+    with readable_bag_paths(paths) as (read_paths, recovered):
+        if notes is not None:
+            notes.extend(recovered)
+        try:
+            reader = AnyReader(read_paths, default_typestore=typestore_for(kind))
+            reader.open()
+        except (AnyReaderError, FileNotFoundError) as exc:
+            why = " ".join(str(a) for a in exc.args) or type(exc).__name__
+            raise BagError(f"{name}: cannot read bag: {why}{_hint(why)}") from None
+        except Exception as exc:  # rosbags raises plain errors on corrupt files
+            raise BagError(f"{name}: cannot read bag: {type(exc).__name__}: {exc}".splitlines()[0]) from None
+        try:
+            yield reader
+        finally:
+            reader.close()
+
+
+def _messages(reader: Any, name: object, connections: list) -> Iterator[tuple[Any, int, bytes]]:
+    """``reader.messages(connections)``, a reader error (a corrupt chunk, unordered messages) as a BagError."""
     try:
-        reader = AnyReader(paths, default_typestore=typestore_for(kind))
-        reader.open()
-    except (AnyReaderError, FileNotFoundError) as exc:
-        raise BagError(f"{name}: cannot read bag: {' '.join(str(a) for a in exc.args) or type(exc).__name__}") from None
-    except Exception as exc:  # rosbags raises plain errors on corrupt files
-        raise BagError(f"{name}: cannot read bag: {type(exc).__name__}: {exc}".splitlines()[0]) from None
-    return reader
+        yield from reader.messages(connections=connections)
+    except Exception as exc:  # rosbags raises plain and its own errors on corrupt data
+        why = f"{exc}".splitlines()[0] if str(exc) else type(exc).__name__
+        raise BagError(f"{name}: cannot read its messages: {why}{_hint(why)}") from None
+
+
+def _hint(why: str) -> str:
+    """What to do about a reader error that has a known remedy."""
+    if "end magic is invalid" in why:  # an MCAP cut short inside a rosbag2 folder (bare files are recovered)
+        return " (the file ends before its footer: give the .mcap file itself, whose complete records are then read)"
+    if "not in timestamp order" in why:  # rosbags reads an MCAP without index (a recovered one) only in order
+        return " (an MCAP without index, e.g. one cut short, is read only if its messages were written in time order)"
+    if "not indexed" in why.lower() or "index looks damaged" in why:  # ROS 1: the recorder stopped before its index
+        return " (a ROS 1 bag cut short: `rosbag reindex` rebuilds its index from its complete chunks)"
+    return ""
 
 
 def describe_bag(bag: BagPath | Sequence[BagPath]) -> str:
@@ -180,16 +214,17 @@ def describe_bag(bag: BagPath | Sequence[BagPath]) -> str:
         the sample count, time range and mean rate of a dynamic edge).
     """
     paths = _bag_paths(bag)
-    reader = open_bag(paths)
-    try:
+    notes: list[str] = []
+    with open_bag(paths, notes) as reader:
         lines = [f"bag {_bag_name(paths)}: {reader.message_count} messages over {reader.duration / 1e9:.3f} s"]
+        lines += [f"  note: {n}" for n in notes]
         lines.append("topics:")
         for name, info in sorted(reader.topics.items()):
             lines.append(f"  {name}  {info.msgtype}  ({info.msgcount} messages)")
         tf_topics = {n: n.rstrip("/").endswith("tf_static") for n, i in reader.topics.items() if i.msgtype == TF_TYPE}
         tf = TFBuffer()
         conns = [c for c in reader.connections if c.topic in tf_topics]
-        for conn, _t, raw in reader.messages(connections=conns):
+        for conn, _t, raw in _messages(reader, _bag_name(paths), conns):
             tf.add_message(reader.deserialize(raw, conn.msgtype), static=tf_topics[conn.topic])
         lines.append("TF tree (parent -> child):")
         for child, e in sorted(tf.edges.items(), key=lambda kv: (kv[1].parent, kv[0])):
@@ -205,8 +240,6 @@ def describe_bag(bag: BagPath | Sequence[BagPath]) -> str:
         if not tf.edges and not tf.conflicts:
             lines.append("  (no TF)")
         return "\n".join(lines)
-    finally:
-        reader.close()
 
 
 def _topic_list(reader: Any) -> str:
@@ -414,8 +447,7 @@ def import_bag(
     if not abs(time_offset_s) <= MAX_TIME_OFFSET_S:
         raise BagError(f"time offset {time_offset_s!r} s: must be a finite number within +-{MAX_TIME_OFFSET_S:g} s")
     report = ImportReport(bag=str(bag), out=str(out), base_frame=base_frame.lstrip("/"))
-    reader = open_bag(paths)
-    try:
+    with open_bag(paths, report.warnings) as reader:
         if left_topic == right_topic:
             raise BagError(f"{bag}: the left and right image topics are the same ({left_topic!r})")
         if left_info_topic is not None and left_info_topic == right_info_topic:
@@ -451,7 +483,7 @@ def import_bag(
                  if c.topic in side_of or c.topic in info_topics or c.topic in tf_topics
                  or c.topic in (joints_topic, roles_topic)]
         seen: dict[str, set[int]] = {"left": set(), "right": set()}
-        for conn, _t, raw in reader.messages(connections=conns):
+        for conn, _t, raw in _messages(reader, bag, conns):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:
@@ -582,7 +614,7 @@ def import_bag(
                             progress(nxt + 1, len(good))
                     nxt += 1
 
-            for conn, _t, raw in reader.messages(connections=img_conns):
+            for conn, _t, raw in _messages(reader, bag, img_conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 name = side_of[conn.topic]
                 st = stamp_ns(msg.header)
@@ -604,8 +636,6 @@ def import_bag(
         report.unreadable.sort()
         if report.frames == 0:
             raise BagError(f"{bag}: no stereo pair could be imported; " + "; ".join(report.problems()[:3]))
-    finally:
-        reader.close()
     return report
 
 

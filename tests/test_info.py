@@ -124,9 +124,12 @@ def test_info_check_names_unreadable_images(rec, tmp_path, capsys):
     assert len(errs) == 2
     assert errs[0].startswith(f"screwsight info: error: frame 0: {png}: corrupt PNG")
     assert errs[1] == f"screwsight info: error: frame 4: {bad}/right/000004.png: no such file"
-    # Without --check the first image is read for the colour, and its defect is the error.
-    assert main(["info", str(bad)]) == 2
-    assert capsys.readouterr().err.startswith(f"screwsight info: error: {png}: corrupt PNG")
+    # Without --check only the first image is read, for the colour: its defect is a warning, the summary stands.
+    assert main(["info", str(bad)]) == 0
+    out, err = capsys.readouterr()
+    assert "frames       6 (teach: frame 0" in out and "images       64x48 px, colour unknown" in out
+    assert err.count("\n") == 1 and err.startswith(f"screwsight info: warning: frame 0: {png}: corrupt PNG")
+    assert err.endswith(" (colour unknown; --check reads every image)\n")
 
 
 def test_info_broken_calibration_one_line_exit_2(rec, tmp_path, capsys):

@@ -5,7 +5,8 @@ length, principal point, baseline, distortion), the camera's path length, the
 stamps' span, whether joint angles and ground truth are present. ``--json``
 prints the same as one JSON object (:meth:`Recording.summary`). ``--check``
 also reads every image and reports, one line each, the frames whose images
-cannot be used (exit code 2 if there are any).
+cannot be used (exit code 2 if there are any); without it only the first left
+image is read (for the colour), and if it cannot be, that is a warning.
 
 Lines of frames.jsonl that cannot be used (not JSON, a missing key, a pose
 that is not rigid, a duplicate index, a truncated last line) are listed under
@@ -91,9 +92,15 @@ def run(args: argparse.Namespace) -> int:
     rec = Recording(args.recording)
     for w in rec.warnings:
         print(f"screwsight info: warning: {w}", file=sys.stderr)
-    # With --check an unreadable first image is one of the listed problems,
-    # not the end of the report.
-    summary = rec.summary(read_first_image=not args.check)
+    # The colour comes from the first readable image; an unreadable one is a
+    # warning without --check (the summary is still right), a listed problem with it.
+    summary = rec.summary(read_first_image=False)
+    if not args.check and rec.frames:
+        try:
+            summary["color"] = "rgb" if rec.frames[0].load_left().ndim == 3 else "mono"
+        except ImageError as exc:
+            print(f"screwsight info: warning: frame {rec.frames[0].index}: {exc} (colour unknown; --check reads "
+                  "every image)", file=sys.stderr)
     bad: list[str] = []
     if args.check:
         for f in rec.frames:

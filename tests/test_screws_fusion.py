@@ -649,3 +649,50 @@ def test_without_a_trusted_plane_a_track_is_predicted_from_its_own_stereo_point(
     uv = rig.left.project((invert_transform(T1) @ np.append(q, 1))[:3][None])[0]
     uv_true = rig.left.project((invert_transform(T1) @ np.append(p, 1))[:3][None])[0]
     assert np.hypot(*(uv - uv_true)) < 0.01
+
+
+def _weak(rig, T, p, *, score, index):
+    """A frame whose only match of ``p`` is left-only and below the detector's left-only threshold (rejected)."""
+    fd = _view(rig, T, p, score=score, index=index)
+    fd.outside, fd.candidates = fd.candidates, []
+    return fd
+
+
+@pytest.mark.parametrize("scores, weak, dz, mapped", [
+    ((0.77, 0.65), (False, True), 0.0, True),     # scene 4 at night: 0.777, then 0.663 at the image border
+    ((0.67, 0.65), (True, True), 0.0, True),      # scene 7 at night: 0.674 and 0.652, both below 0.68
+    ((0.77, 0.65), (False, True), 0.0095, False),  # the member face's texture: its parallax puts it 9.5 mm up
+    ((0.77, 0.55), (False, True), 0.0, False),    # below the detector's threshold: no view
+])
+def test_left_only_match_below_the_left_only_threshold_is_a_weak_view(rig, scores, weak, dz, mapped):
+    """A pass-start head that only the left camera sees: a rejected left-only match still counts as a view.
+
+    The motion parallax, not the NCC, tells a head from the face's texture
+    there; the weak match is not a detection (the frame's candidates stay as
+    the detector left them).
+    """
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [-0.15])[0] + dz * MEMBER.R_base_member()[:, 2]
+    frames = []
+    for k, (x, sc, w) in enumerate(zip([0.0, 0.033], scores, weak)):
+        T = _up(x)
+        fd = _weak(rig, T, p, score=sc, index=k) if w else _view(rig, T, p, score=sc, index=k)
+        trk.update(fd, rig.left, T)
+        frames.append(fd)
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "motion" and out[0].views == 2
+        assert np.linalg.norm(out[0].position - p) < 1e-4
+    assert [len(fd.candidates) for fd in frames] == [int(not w) for w in weak]
+
+
+def test_a_weak_view_neither_predicts_nor_is_looked_back_for(rig):
+    """Only detections start predictions and look-backs: a weak match found at a prediction would confirm itself."""
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [-0.15])[0]
+    T1 = _up(0.033)
+    trk.update(_weak(rig, T1, p, score=0.65, index=1), rig.left, T1)
+    assert len(trk.tracks) == 1 and trk.tracks[0].views == 1
+    assert len(trk.predicted_points(rig.left, _up(0.066))) == 0
+    assert trk.look_back_targets(0, rig.left, _up(0.0)) == []

@@ -70,6 +70,7 @@ __all__ = [
     "backproject_to_plane",
     "METHODS",
     "INITIAL_HEIGHT_GATE_M",
+    "THRESHOLD",
 ]
 
 METHODS = ("paper", "ours")
@@ -81,6 +82,11 @@ METHODS = ("paper", "ours")
 #: still inside this gate must not narrow the gate
 #: (:meth:`screwsight.screws.fusion.ScrewTracker.gate_plane_offset`).
 INITIAL_HEIGHT_GATE_M = 0.0085
+
+#: The NCC a candidate needs in the left image, unpredicted (:class:`ScrewDetector`'s
+#: ``threshold``). The fusion takes a left-only match the right camera could not
+#: check down to it as a weak view (:meth:`screwsight.screws.fusion.ScrewTracker.update`).
+THRESHOLD = 0.6
 
 
 @dataclass
@@ -675,7 +681,7 @@ class ScrewDetector:
         self,
         res_m: float = 0.0006,
         head_diameter_m: float = 0.008,
-        threshold: float = 0.6,
+        threshold: float = THRESHOLD,
         predicted_threshold: float = 0.45,
         right_threshold: float = 0.5,
         height_gate_m: float = 0.005,

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..member import MemberEstimate
 from ..transforms import invert_transform, make_transform, transform_points
-from .detect import INITIAL_HEIGHT_GATE_M, Candidate, FrameDetections
+from .detect import INITIAL_HEIGHT_GATE_M, THRESHOLD, Candidate, FrameDetections
 from .strip import BOARD_THICKNESS_M
 
 __all__ = ["Observation", "Track", "MappedScrew", "ScrewTracker"]
@@ -60,6 +60,24 @@ def _usable(cands: list[Candidate]) -> list[Candidate]:
     return [c for c in cands if c.p_base is not None and np.all(np.isfinite(c.p_base))]
 
 
+def _left_only_rejects(dets: FrameDetections, min_ncc: float) -> list[Candidate]:
+    """Our detector's left-only matches below its left-only threshold, at NCC >= ``min_ncc``: weak views.
+
+    The right camera could not check them (``right_score`` is None: mostly
+    the pass's first ~120 mm, behind the right camera's view) and they are
+    below ``ScrewDetector.mono_threshold`` (0.68, 0.66 predicted), so they
+    are not detections (they stay in ``dets.outside``, out of the per-image
+    counts). In the fusion each is one more view of a track
+    (:meth:`ScrewTracker.update`), whose motion parallax must still put it
+    on the head plane (:meth:`ScrewTracker._accept`). A candidate the right
+    image rejected has a right score; the paper's ``outside`` lie outside
+    its strip.
+    """
+    if dets.method != "ours":
+        return []
+    return [c for c in dets.outside if c.right_score is None and c.score >= min_ncc]
+
+
 @dataclass
 class Observation:
     """One candidate assigned to a track, with the pose of its frame."""
@@ -67,6 +85,9 @@ class Observation:
     frame: int
     candidate: Candidate
     T_base_camera: np.ndarray | None = None
+    #: A left-only match below the detector's left-only threshold (:func:`_left_only_rejects`):
+    #: it counts as a view, but is not a detection (no prediction or look-back starts from it).
+    weak: bool = False
     _ray: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def ray(self, camera: object) -> tuple[np.ndarray, np.ndarray]:
@@ -128,6 +149,11 @@ class Track:
     @property
     def views(self) -> int:
         return len({o.frame for o in self.observations})
+
+    @property
+    def detected_views(self) -> int:
+        """Views that are the detector's detections (not :attr:`Observation.weak`)."""
+        return len({o.frame for o in self.observations if not o.weak})
 
     @property
     def stereo_views(self) -> int:
@@ -276,6 +302,31 @@ class ScrewTracker:
         The detector's stereo gate around the nominal plane before the plane
         is measured (``ScrewDetector.initial_height_gate_m``): how far from
         the nominal plane the heads may lie (:meth:`gate_plane_offset`).
+    weak_min_ncc : float
+        The least NCC of a weak view (:meth:`update`): the detector's
+        unpredicted ``threshold``. A left-only match down to it but below the
+        detector's left-only threshold is a view of the track it joins or
+        opens, not a detection. Why: the left-only threshold keeps the
+        per-image detections clean where the right camera cannot check, but
+        the face's texture matches as well as the heads there (left-only
+        matches >= 2 head diameters from every screw on the arm's flights of
+        scenes 1-9, 10 and 30/m: median NCC 0.66-0.69, 862 of 1538 at >=
+        0.68), so the NCC does not tell them apart and the motion parallax
+        does (the face 9.5 mm above the heads). With weak views, on the
+        arm's and the straight flights of those passes, the left-only
+        tracks of >= 2 views had motion heights within 1.5 mm of the plane
+        and confidence >= 0.54 (52 true), against 858 false ones (the face's
+        texture) 5.7 mm or more from it but for three of the straight
+        flights' at 1.1-3.1 mm with confidence 0.22-0.26 (two views of five
+        or six: ``min_mono_confidence`` rejects them). The true heads at the
+        pass's start at night, at the image border, matched at 0.640-0.674
+        in one of their two or three images (scenes 3, 4, 7, 8 of the arm's
+        flights, scene 6 flown straight: unmapped before). Not lower than
+        ``threshold``: below it the bank accepts only at a predicted place,
+        where the best of the 3 x 3 around the prediction follows the
+        prediction, so its position is no evidence of the parallax (down to
+        the predicted 0.45, twelve false tracks came within 1.1-3.6 mm of
+        the plane, with confidence up to 0.44).
 
     Attributes
     ----------
@@ -292,7 +343,7 @@ class ScrewTracker:
                  single_min_right_ncc: float = 0.7, single_height_gate_m: float = 0.0015,
                  look_back_min_right_ncc: float = 0.7, look_back_max_misses: int = 2,
                  min_mono_travel_m: float = 0.019, right_view_gate_px: float = 2.0,
-                 initial_height_gate_m: float = INITIAL_HEIGHT_GATE_M) -> None:
+                 initial_height_gate_m: float = INITIAL_HEIGHT_GATE_M, weak_min_ncc: float = THRESHOLD) -> None:
         self.member = MemberEstimate.from_any(member)
         self.R = self.member.R_base_member()
         self.gate_px = float(gate_px)
@@ -321,6 +372,7 @@ class ScrewTracker:
         self.look_back_max_misses = int(look_back_max_misses)
         self.right_view_gate_px = float(right_view_gate_px)
         self.initial_height_gate_m = float(initial_height_gate_m)
+        self.weak_min_ncc = float(weak_min_ncc)
 
     def predicted_points(self, camera: object, T_base_camera: np.ndarray) -> np.ndarray:
         """(P, 3) where the tracks (>= ``min_predict_views`` views) meet the nominal head plane seen from a frame, ``base``.
@@ -331,7 +383,7 @@ class ScrewTracker:
         frame's camera meets the nominal plane (:meth:`detector_points`).
         """
         self._camera = camera
-        tracks = [t for t in self.tracks if t.position is not None and t.views >= self.min_predict_views]
+        tracks = [t for t in self.tracks if t.position is not None and t.detected_views >= self.min_predict_views]
         return self.detector_points(tracks, T_base_camera)
 
     def detector_points(self, tracks: list[Track], T_base_camera: np.ndarray) -> np.ndarray:
@@ -402,12 +454,19 @@ class ScrewTracker:
         return np.array(out, dtype=float).reshape(-1, 3)
 
     def update(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray) -> None:
-        """Add one frame's candidates.
+        """Add one frame's candidates, and its weak left-only matches as weak views.
+
+        A weak view (:func:`_left_only_rejects`, :attr:`Observation.weak`)
+        is associated like a candidate and counts as a view of its track;
+        only a track's detected views predict it into the next frames and
+        make it a look-back target (a weak view found at a prediction would
+        otherwise confirm its own track).
 
         Parameters
         ----------
         dets : FrameDetections
-            The frame's kept candidates (raw left pixels and 3D points).
+            The frame's kept candidates (raw left pixels and 3D points) and
+            rejected ones (``outside``).
         camera : PinholeCamera
             Raw left camera.
         T_base_camera : ndarray (4, 4)
@@ -415,6 +474,8 @@ class ScrewTracker:
         """
         self._camera = camera
         cands = _usable(dets.candidates)
+        n_det = len(cands)
+        cands += _usable(_left_only_rejects(dets, self.weak_min_ncc))
         live = [t for t in self.tracks if t.position is not None]
         pred, inside = self._project(live, camera, T_base_camera)
         for t, ok in zip(live, inside):
@@ -428,7 +489,7 @@ class ScrewTracker:
                 t = Track(self._next, expected=1)
                 self._next += 1
                 self.tracks.append(t)
-            t.observations.append(Observation(dets.index, c, np.asarray(T_base_camera, dtype=float)))
+            t.observations.append(Observation(dets.index, c, np.asarray(T_base_camera, dtype=float), k >= n_det))
             t.update_position()
 
     def _project(self, tracks: list[Track], camera: object,
@@ -483,7 +544,7 @@ class ScrewTracker:
         for there afterwards (:meth:`add_look_back`).
         """
         later = [t for t in self.tracks if t.position is not None and t.look_back_misses < self.look_back_max_misses
-                 and min(o.frame for o in t.observations) > frame]
+                 and t.detected_views and min(o.frame for o in t.observations) > frame]
         _, inside = self._project(later, camera, T_base_camera)
         return [t for t, ok in zip(later, inside) if ok]
 

@@ -8,6 +8,7 @@ import pytest
 from screwsight.sim.camera import bumblebee2_rig
 from screwsight.member import MemberEstimate
 from screwsight.screws import ScrewDetector, detect_paper
+from screwsight.screws.detect import _ray_midpoints
 from screwsight.screws.strip import BOARD_THICKNESS_M
 from screwsight.screws.synthetic import SyntheticScrew, project_base, render_member_view, screw_positions_along
 from screwsight.transforms import invert_transform, look_at_rotation, make_transform
@@ -84,6 +85,15 @@ def test_ours_stereo_triangulates_the_heads(rig, scene, frame):
     for c in st:
         # depth error of 0.1 px disparity at 0.29 m, b = 0.12 m, f = 490: z^2 / (f b) * 0.1 = 0.14 mm; allow 1 mm
         assert np.min(np.linalg.norm(P - c.p_stereo, axis=1)) < 1e-3
+        # The right match's ray (for the fusion's right views): from the right camera's
+        # centre through the head, and the pair's point is where it meets the left ray.
+        c_r, q = c.right_ray
+        assert np.allclose(c_r, (T @ invert_transform(rig.T_right_left))[:3, 3])
+        d = (q - c_r) / np.linalg.norm(q - c_r)
+        k = int(np.argmin(np.linalg.norm(P - c.p_stereo, axis=1)))
+        assert np.linalg.norm(np.cross(P[k] - c_r, d)) < 1e-3
+        assert np.linalg.norm(_ray_midpoints(T[:3, 3], c.p_base[None], c_r, q[None])[0] - c.p_stereo) < 1e-9
+    assert all(c.right_ray is None for c in fd.candidates if not c.stereo)
 
 
 def test_ours_stereo_points_are_as_good_as_subpixel_disparity(rig, scene):

@@ -696,3 +696,41 @@ def test_a_weak_view_neither_predicts_nor_is_looked_back_for(rig):
     assert len(trk.tracks) == 1 and trk.tracks[0].views == 1
     assert len(trk.predicted_points(rig.left, _up(0.066))) == 0
     assert trk.look_back_targets(0, rig.left, _up(0.0)) == []
+
+
+@pytest.mark.parametrize("offset_px, right_dz, mapped", [
+    (1.7, 0.0, True),       # scene 5, morning, 10/m: the left match 1.7 px off along the baseline, the right on the head
+    (0.0, 0.0, True),       # the pair agrees: the one-view rule as before
+    (1.7, 0.0095, False),   # the other right image found a point 9.5 mm up (the face): the rays meet off the plane
+    (1.7, None, False),     # no other right image: the pair alone, off the plane
+])
+def test_single_view_whose_left_match_is_off_is_placed_by_its_right_views(rig, offset_px, right_dz, mapped):
+    """A pass-end dark head: the left match slides onto its shadow along the baseline, the right ones do not."""
+    from screwsight.screws.detect import FrameDetections, _ray_midpoints, backproject_to_plane
+
+    trk = ScrewTracker(MEMBER)
+    n = MEMBER.R_base_member()[:, 2]
+    p = screw_positions_along(MEMBER, [0.15])[0]
+    T = _up(0.0)
+    T_r = T @ invert_transform(rig.T_right_left)
+    uv = rig.left.project((invert_transform(T) @ np.append(p, 1))[:3][None])[0] + [offset_px, 0.0]
+    p_base = backproject_to_plane(rig.left, T, uv[None], MEMBER.point - 0.0095 * n, n)[0]
+    p_stereo = _ray_midpoints(T[:3, 3], p_base[None], T_r[:3, 3], p[None])[0]
+    assert (abs(float((p_stereo - p) @ n)) > trk.single_height_gate_m) == (offset_px > 0)
+    c = Candidate(float(uv[0]), float(uv[1]), 0.668, True, p_base, True, 0.81, "dark_head", False, p_stereo,
+                  (T_r[:3, 3].copy(), p.copy()))
+    trk.update(FrameDetections(1, "ours", [c]), rig.left, T)
+    T_prev_r = _up(-0.1) @ invert_transform(rig.T_right_left)
+    targets = trk.right_view_targets(0, rig.right, T_prev_r)
+    assert len(targets) == 1
+    if right_dz is not None:
+        q = p + right_dz * n
+        fd = _right_view(rig, T_prev_r, q, score=0.756, index=0)
+        trk.right_view_gate_px = 50.0  # (the face point projects elsewhere: this test is about the height)
+        trk.add_right_views(fd, rig.right, T_prev_r, targets)
+        assert len(trk.tracks[0].right_views) == 1
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "stereo, one view" and out[0].views == 1
+        assert np.linalg.norm(out[0].position - p) < 1e-4

@@ -114,6 +114,11 @@ class Candidate:
         Kind of the best template of the bank (``paper`` for the paper's).
     predicted : bool
         Found at a position predicted from earlier frames.
+    right_ray : tuple of two ndarray (3,), or None
+        When ``stereo``: the right match's viewing ray, ``base``: the right
+        camera's centre and the match's point on the nominal head plane
+        (the fusion places a head from its right views when the left match
+        lies off it, :meth:`screwsight.screws.fusion.ScrewTracker._accept_single`).
     """
 
     u: float
@@ -126,6 +131,7 @@ class Candidate:
     template: str = "paper"
     predicted: bool = False
     p_stereo: np.ndarray | None = None
+    right_ray: tuple[np.ndarray, np.ndarray] | None = None
 
     def to_dict(self) -> dict:
         d = {"u": round(float(self.u), 3), "v": round(float(self.v), 3), "score": round(float(self.score), 4)}
@@ -973,9 +979,12 @@ class ScrewDetector:
         stereo_ok = np.zeros(len(kept), dtype=bool)
         right_scores: list[float | None] = [None] * len(kept)
         p_st = np.full_like(p_plane, np.nan)
+        p_rt = np.full_like(p_plane, np.nan)
         seen_right = np.zeros(len(kept), dtype=bool)
+        c_right = None  # the right camera's centre, base
         if self.use_right and right_gray is not None and rig is not None:
             T_base_right = T @ self._T_left_right(rig)
+            c_right = T_base_right[:3, 3].copy()
             # The gate: around the head plane measured so far in the pass, or
             # wider around the nominal plane until it is measured.
             centre = 0.0 if plane_offset_m is None else float(plane_offset_m)
@@ -1006,6 +1015,7 @@ class ScrewDetector:
                     idx = np.flatnonzero(good)
                     stereo_ok[idx[on_plane]] = True
                     p_st[idx[on_plane]] = p_b[on_plane]
+                    p_rt[idx[on_plane]] = p_r[good][on_plane]
         clock("right")
         for j, (r, c, score_j, ti, pred) in enumerate(kept):
             score_j, ti, pred = float(score_j), int(ti), bool(pred)
@@ -1018,7 +1028,8 @@ class ScrewDetector:
                 continue
             out.candidates.append(Candidate(float(uv[j, 0]), float(uv[j, 1]), score_j, True, p_plane[j],
                                             bool(stereo_ok[j]), right_scores[j], self.kinds[ti], pred,
-                                            p_st[j] if stereo_ok[j] else None))
+                                            p_st[j] if stereo_ok[j] else None,
+                                            (c_right, p_rt[j]) if stereo_ok[j] else None))
         out.max_corr = max((c.score for c in out.candidates), default=float("nan"))
         clock("output")
         return out

@@ -127,9 +127,9 @@ class Track:
     expected: int = 0
     position: np.ndarray | None = None
     look_back_misses: int = 0
-    #: (frame, NCC) of other frames' right images that found a one-view track
-    #: where its stereo pair placed it (:meth:`ScrewTracker.add_right_views`).
-    right_views: list[tuple[int, float]] = field(default_factory=list)
+    #: (frame, NCC, camera centre, a point on the ray) of other frames' right images that found a
+    #: one-view track where its stereo pair placed it (:meth:`ScrewTracker.add_right_views`), ``base``.
+    right_views: list[tuple[int, float, np.ndarray, np.ndarray]] = field(default_factory=list)
     #: ((views, plane offset, camera), point) of the last :meth:`ScrewTracker._plane_positions`:
     #: observations are only ever added, so the point holds until the next one.
     _plane_memo: tuple | None = field(default=None, repr=False, compare=False)
@@ -635,10 +635,12 @@ class ScrewTracker:
             d = np.hypot(*(uv - p).T)
             k = int(np.argmin(d))
             if d[k] <= self.right_view_gate_px:
-                t.right_views.append((int(dets.index), float(cands[k].score)))
+                t.right_views.append((int(dets.index), float(cands[k].score),
+                                      np.asarray(T_base_right, float)[:3, 3].copy(), np.asarray(cands[k].p_base, float)))
 
     def add_seeded(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray,
-                   points_base: np.ndarray, right_views: list[list[tuple[int, float]]]) -> list[Candidate]:
+                   points_base: np.ndarray,
+                   right_views: list[list[tuple[int, float, np.ndarray, np.ndarray]]]) -> list[Candidate]:
         """Open tracks for heads other frames' right images found, at their predicted places in one left image.
 
         Parameters
@@ -652,8 +654,9 @@ class ScrewTracker:
             The frame's pose.
         points_base : ndarray (P, 3)
             The heads on the measured head plane, ``base``.
-        right_views : list of list of (int, float)
-            For each point, the (frame, NCC) of the right images that found it.
+        right_views : list of list of (int, float, ndarray, ndarray)
+            For each point, the right images that found it: (frame, NCC,
+            the right camera's centre, a point on the match's ray), ``base``.
 
         Returns
         -------
@@ -810,7 +813,10 @@ class ScrewTracker:
         threshold) is accepted when another frame's right image found the
         head where the pair placed it (``Track.right_views``): at the pass's
         end the right camera, 120 mm ahead, sees a head in the frames before
-        the one its left camera first sees it in.
+        the one its left camera first sees it in. A pair whose point is off
+        the plane is accepted when its right match and those right views
+        agree on a point within the gate (:meth:`_right_point`): then the
+        left match lies off the head along the baseline, the right ones on it.
         """
         if t.views != 1 or not t.stereo_views:
             return False
@@ -820,7 +826,63 @@ class ScrewTracker:
         if c.score < self.single_min_ncc and not t.right_views:
             return False
         h = t.stereo_height(self.head_origin, self.R[:, 2])
-        return h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m
+        if h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m:
+            return True
+        return self._right_placement(t, plane_offset_m) is not None
+
+    def _right_placement(self, t: Track, plane_offset_m: float) -> np.ndarray | None:
+        """A one-view track's position from its right rays on the head plane, when they place it and its pair does not.
+
+        None unless its pair's point is off the plane (beyond
+        ``single_height_gate_m``) and its right rays meet within the gate
+        (:meth:`_right_point`); else the mean of those rays' points on the
+        plane (the left match is off the head: :meth:`screws` takes this
+        position instead of the left ray's).
+        """
+        h = t.stereo_height(self.head_origin, self.R[:, 2])
+        if t.views != 1 or h is None or abs(h - plane_offset_m) <= self.single_height_gate_m:
+            return None
+        if self._right_point(t, plane_offset_m) is None:
+            return None
+        n = self.R[:, 2]
+        origin = self.head_origin + plane_offset_m * n
+        return np.mean([cr + float((origin - cr) @ n) / float(d @ n) * d for cr, d in self._right_rays(t)], axis=0)
+
+    def _right_rays(self, t: Track) -> list[tuple[np.ndarray, np.ndarray]]:
+        """A one-view track's right-camera rays, ``base`` (centre, unit direction): its pair's right match, its right views."""
+        c = next((o.candidate for o in t.observations if o.candidate.stereo and o.candidate.right_ray is not None), None)
+        rays = [] if c is None else [c.right_ray]
+        rays += [(np.asarray(cr, float), np.asarray(p, float)) for _, _, cr, p in t.right_views]
+        return [(cr, (p - cr) / np.linalg.norm(p - cr)) for cr, p in rays]
+
+    def _right_point(self, t: Track, plane_offset_m: float) -> np.ndarray | None:
+        """Where a one-view track's right rays meet, if within ``single_height_gate_m`` of the head plane, else None.
+
+        A dark phosphate head under the LED images as a bright disc with a
+        black crescent shadow beside it, and the left match can slide onto
+        the shadow along the baseline while the right match sits on the
+        head (scene 5, morning, 10/m, a pass-end head: its left match 1.7 px
+        off, its right match 0.03 px, the pair's point 3.45 mm off the
+        plane). The right camera's own views of the head -- its pair's right
+        match and another frame's right image (100 mm of travel at 10 images
+        per metre, the pair's 120 mm baseline) -- triangulate it without the
+        left match: the least-squares point of those rays (two or more).
+        """
+        rays = self._right_rays(t)
+        if len(rays) < 2:
+            return None
+        # Least squares: sum over rays of (I - d d^T)(x - c) = 0.
+        A = np.zeros((3, 3))
+        b = np.zeros(3)
+        for cr, d in rays:
+            P = np.eye(3) - np.outer(d, d)
+            A += P
+            b += P @ cr
+        if np.linalg.cond(A) > 1e8:
+            return None
+        x = np.linalg.solve(A, b)
+        h = float((x - self.head_origin) @ self.R[:, 2])
+        return x if abs(h - plane_offset_m) <= self.single_height_gate_m else None
 
     def motion_height(self, t: Track) -> float | None:
         """Height above the head plane of a track, from its motion parallax, metres (None if too few views).
@@ -879,7 +941,10 @@ class ScrewTracker:
         out = []
         for t in tracks:
             pos = t.position
-            if self._camera is not None:
+            right = self._right_placement(t, self.plane_offset_m)
+            if right is not None:
+                pos = right
+            elif self._camera is not None:
                 p = _on_plane(t.observations, self._camera, origin, axis)
                 if len(p):
                     med = np.median(p, axis=0)

@@ -397,7 +397,7 @@ def _right_seeds(used: list, rig: object, member: MemberEstimate, det: ScrewDete
     line = origin + np.arange(s_cam.min() - 0.5, s_cam.max() + 0.5, 0.002)[:, None] * trk.R[:, 0]
     dia = np.full(len(line), head_diameter_m)
     once = line[views_of_points(line, dia, poses, set(), rig)[0] == 1]
-    seeds: dict[int, list[tuple[np.ndarray, int, float]]] = {}
+    seeds: dict[int, list[tuple[np.ndarray, int, float, np.ndarray]]] = {}  # (point, frame, NCC, right centre)
     T_left_right = invert_transform(rig.T_right_left)
     for f, T, fd, has_right in used:
         if not has_right or not len(once):
@@ -412,7 +412,7 @@ def _right_seeds(used: list, rig: object, member: MemberEstimate, det: ScrewDete
         dets = det.detect(images[1], rig.right, T_base_right, member, plane_offset_m=plane, index=fd.index)
         for c in dets.candidates:
             d = T_base_right[:3, :3] @ rig.right.backproject(np.array([[c.u, c.v]]), distorted=True)[0]
-            c0 = T_base_right[:3, 3]
+            c0 = T_base_right[:3, 3].copy()
             lam = float((origin - c0) @ n) / float(d @ n)
             p = c0 + lam * d
             # Near a track: the forward pass, look-back and right views had their chance (and its
@@ -422,19 +422,19 @@ def _right_seeds(used: list, rig: object, member: MemberEstimate, det: ScrewDete
             sees = [j for j, Tj in poses.items()
                     if views_of_points(p[None], np.array([head_diameter_m]), {j: Tj}, set(), rig)[0][0]]
             if len(sees) == 1 and sees[0] != fd.index:
-                seeds.setdefault(sees[0], []).append((p, fd.index, float(c.score)))
+                seeds.setdefault(sees[0], []).append((p, fd.index, float(c.score), c0))
     for f, T, fd, has_right in used:
         if fd.index not in seeds:
             continue
         pts: list[np.ndarray] = []
-        views: list[list[tuple[int, float]]] = []
-        for p, k, sc in seeds[fd.index]:  # one point per head: the right images of several frames
+        views: list[list[tuple[int, float, np.ndarray, np.ndarray]]] = []
+        for p, k, sc, c0 in seeds[fd.index]:  # one point per head: the right images of several frames
             near = [i for i, q in enumerate(pts) if np.linalg.norm(q - p) < trk.merge_m]
             if near:
-                views[near[0]].append((k, sc))
+                views[near[0]].append((k, sc, c0, p))
             else:
                 pts.append(p)
-                views.append([(k, sc)])
+                views.append([(k, sc, c0, p)])
         images = _reread(f, True, has_right)
         if images is None:
             continue

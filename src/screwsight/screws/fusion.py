@@ -179,7 +179,7 @@ class MappedScrew:
     position : ndarray (3,)
         Centre of the head's visible face, ``base``, metres.
     views : int
-        Images it was detected in.
+        Images it was seen in: detected, or a weak view (:attr:`Observation.weak`).
     expected : int
         Images it projected into.
     stereo_views : int

@@ -649,3 +649,88 @@ def test_without_a_trusted_plane_a_track_is_predicted_from_its_own_stereo_point(
     uv = rig.left.project((invert_transform(T1) @ np.append(q, 1))[:3][None])[0]
     uv_true = rig.left.project((invert_transform(T1) @ np.append(p, 1))[:3][None])[0]
     assert np.hypot(*(uv - uv_true)) < 0.01
+
+
+def _weak(rig, T, p, *, score, index):
+    """A frame whose only match of ``p`` is left-only and below the detector's left-only threshold (rejected)."""
+    fd = _view(rig, T, p, score=score, index=index)
+    fd.outside, fd.candidates = fd.candidates, []
+    return fd
+
+
+@pytest.mark.parametrize("scores, weak, dz, mapped", [
+    ((0.77, 0.65), (False, True), 0.0, True),     # scene 4 at night: 0.777, then 0.663 at the image border
+    ((0.67, 0.65), (True, True), 0.0, True),      # scene 7 at night: 0.674 and 0.652, both below 0.68
+    ((0.77, 0.65), (False, True), 0.0095, False),  # the member face's texture: its parallax puts it 9.5 mm up
+    ((0.77, 0.55), (False, True), 0.0, False),    # below the detector's threshold: no view
+])
+def test_left_only_match_below_the_left_only_threshold_is_a_weak_view(rig, scores, weak, dz, mapped):
+    """A pass-start head that only the left camera sees: a rejected left-only match still counts as a view.
+
+    The motion parallax, not the NCC, tells a head from the face's texture
+    there; the weak match is not a detection (the frame's candidates stay as
+    the detector left them).
+    """
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [-0.15])[0] + dz * MEMBER.R_base_member()[:, 2]
+    frames = []
+    for k, (x, sc, w) in enumerate(zip([0.0, 0.033], scores, weak)):
+        T = _up(x)
+        fd = _weak(rig, T, p, score=sc, index=k) if w else _view(rig, T, p, score=sc, index=k)
+        trk.update(fd, rig.left, T)
+        frames.append(fd)
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "motion" and out[0].views == 2
+        assert np.linalg.norm(out[0].position - p) < 1e-4
+    assert [len(fd.candidates) for fd in frames] == [int(not w) for w in weak]
+
+
+def test_a_weak_view_neither_predicts_nor_is_looked_back_for(rig):
+    """Only detections start predictions and look-backs: a weak match found at a prediction would confirm itself."""
+    trk = ScrewTracker(MEMBER)
+    p = screw_positions_along(MEMBER, [-0.15])[0]
+    T1 = _up(0.033)
+    trk.update(_weak(rig, T1, p, score=0.65, index=1), rig.left, T1)
+    assert len(trk.tracks) == 1 and trk.tracks[0].views == 1
+    assert len(trk.predicted_points(rig.left, _up(0.066))) == 0
+    assert trk.look_back_targets(0, rig.left, _up(0.0)) == []
+
+
+@pytest.mark.parametrize("offset_px, right_dz, mapped", [
+    (1.7, 0.0, True),       # scene 5, morning, 10/m: the left match 1.7 px off along the baseline, the right on the head
+    (0.0, 0.0, True),       # the pair agrees: the one-view rule as before
+    (1.7, 0.0095, False),   # the other right image found a point 9.5 mm up (the face): the rays meet off the plane
+    (1.7, None, False),     # no other right image: the pair alone, off the plane
+])
+def test_single_view_whose_left_match_is_off_is_placed_by_its_right_views(rig, offset_px, right_dz, mapped):
+    """A pass-end dark head: the left match slides onto its shadow along the baseline, the right ones do not."""
+    from screwsight.screws.detect import FrameDetections, _ray_midpoints, backproject_to_plane
+
+    trk = ScrewTracker(MEMBER)
+    n = MEMBER.R_base_member()[:, 2]
+    p = screw_positions_along(MEMBER, [0.15])[0]
+    T = _up(0.0)
+    T_r = T @ invert_transform(rig.T_right_left)
+    uv = rig.left.project((invert_transform(T) @ np.append(p, 1))[:3][None])[0] + [offset_px, 0.0]
+    p_base = backproject_to_plane(rig.left, T, uv[None], MEMBER.point - 0.0095 * n, n)[0]
+    p_stereo = _ray_midpoints(T[:3, 3], p_base[None], T_r[:3, 3], p[None])[0]
+    assert (abs(float((p_stereo - p) @ n)) > trk.single_height_gate_m) == (offset_px > 0)
+    c = Candidate(float(uv[0]), float(uv[1]), 0.668, True, p_base, True, 0.81, "dark_head", False, p_stereo,
+                  (T_r[:3, 3].copy(), p.copy()))
+    trk.update(FrameDetections(1, "ours", [c]), rig.left, T)
+    T_prev_r = _up(-0.1) @ invert_transform(rig.T_right_left)
+    targets = trk.right_view_targets(0, rig.right, T_prev_r)
+    assert len(targets) == 1
+    if right_dz is not None:
+        q = p + right_dz * n
+        fd = _right_view(rig, T_prev_r, q, score=0.756, index=0)
+        trk.right_view_gate_px = 50.0  # (the face point projects elsewhere: this test is about the height)
+        trk.add_right_views(fd, rig.right, T_prev_r, targets)
+        assert len(trk.tracks[0].right_views) == 1
+    out = trk.screws()
+    assert len(out) == int(mapped)
+    if mapped:
+        assert out[0].evidence == "stereo, one view" and out[0].views == 1
+        assert np.linalg.norm(out[0].position - p) < 1e-4

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..member import MemberEstimate
 from ..transforms import invert_transform, make_transform, transform_points
-from .detect import INITIAL_HEIGHT_GATE_M, Candidate, FrameDetections
+from .detect import INITIAL_HEIGHT_GATE_M, THRESHOLD, Candidate, FrameDetections
 from .strip import BOARD_THICKNESS_M
 
 __all__ = ["Observation", "Track", "MappedScrew", "ScrewTracker"]
@@ -60,6 +60,24 @@ def _usable(cands: list[Candidate]) -> list[Candidate]:
     return [c for c in cands if c.p_base is not None and np.all(np.isfinite(c.p_base))]
 
 
+def _left_only_rejects(dets: FrameDetections, min_ncc: float) -> list[Candidate]:
+    """Our detector's left-only matches below its left-only threshold, at NCC >= ``min_ncc``: weak views.
+
+    The right camera could not check them (``right_score`` is None: mostly
+    the pass's first ~120 mm, behind the right camera's view) and they are
+    below ``ScrewDetector.mono_threshold`` (0.68, 0.66 predicted), so they
+    are not detections (they stay in ``dets.outside``, out of the per-image
+    counts). In the fusion each is one more view of a track
+    (:meth:`ScrewTracker.update`), whose motion parallax must still put it
+    on the head plane (:meth:`ScrewTracker._accept`). A candidate the right
+    image rejected has a right score; the paper's ``outside`` lie outside
+    its strip.
+    """
+    if dets.method != "ours":
+        return []
+    return [c for c in dets.outside if c.right_score is None and c.score >= min_ncc]
+
+
 @dataclass
 class Observation:
     """One candidate assigned to a track, with the pose of its frame."""
@@ -67,6 +85,9 @@ class Observation:
     frame: int
     candidate: Candidate
     T_base_camera: np.ndarray | None = None
+    #: A left-only match below the detector's left-only threshold (:func:`_left_only_rejects`):
+    #: it counts as a view, but is not a detection (no prediction or look-back starts from it).
+    weak: bool = False
     _ray: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def ray(self, camera: object) -> tuple[np.ndarray, np.ndarray]:
@@ -106,9 +127,9 @@ class Track:
     expected: int = 0
     position: np.ndarray | None = None
     look_back_misses: int = 0
-    #: (frame, NCC) of other frames' right images that found a one-view track
-    #: where its stereo pair placed it (:meth:`ScrewTracker.add_right_views`).
-    right_views: list[tuple[int, float]] = field(default_factory=list)
+    #: (frame, NCC, camera centre, a point on the ray) of other frames' right images that found a
+    #: one-view track where its stereo pair placed it (:meth:`ScrewTracker.add_right_views`), ``base``.
+    right_views: list[tuple[int, float, np.ndarray, np.ndarray]] = field(default_factory=list)
     #: ((views, plane offset, camera), point) of the last :meth:`ScrewTracker._plane_positions`:
     #: observations are only ever added, so the point holds until the next one.
     _plane_memo: tuple | None = field(default=None, repr=False, compare=False)
@@ -128,6 +149,11 @@ class Track:
     @property
     def views(self) -> int:
         return len({o.frame for o in self.observations})
+
+    @property
+    def detected_views(self) -> int:
+        """Views that are the detector's detections (not :attr:`Observation.weak`)."""
+        return len({o.frame for o in self.observations if not o.weak})
 
     @property
     def stereo_views(self) -> int:
@@ -153,7 +179,7 @@ class MappedScrew:
     position : ndarray (3,)
         Centre of the head's visible face, ``base``, metres.
     views : int
-        Images it was detected in.
+        Images it was seen in: detected, or a weak view (:attr:`Observation.weak`).
     expected : int
         Images it projected into.
     stereo_views : int
@@ -276,6 +302,31 @@ class ScrewTracker:
         The detector's stereo gate around the nominal plane before the plane
         is measured (``ScrewDetector.initial_height_gate_m``): how far from
         the nominal plane the heads may lie (:meth:`gate_plane_offset`).
+    weak_min_ncc : float
+        The least NCC of a weak view (:meth:`update`): the detector's
+        unpredicted ``threshold``. A left-only match down to it but below the
+        detector's left-only threshold is a view of the track it joins or
+        opens, not a detection. Why: the left-only threshold keeps the
+        per-image detections clean where the right camera cannot check, but
+        the face's texture matches as well as the heads there (left-only
+        matches >= 2 head diameters from every screw on the arm's flights of
+        scenes 1-9, 10 and 30/m: median NCC 0.66-0.69, 862 of 1538 at >=
+        0.68), so the NCC does not tell them apart and the motion parallax
+        does (the face 9.5 mm above the heads). With weak views, on the
+        arm's and the straight flights of those passes, the left-only
+        tracks of >= 2 views had motion heights within 1.5 mm of the plane
+        and confidence >= 0.54 (52 true), against 858 false ones (the face's
+        texture) 5.7 mm or more from it but for three of the straight
+        flights' at 1.1-3.1 mm with confidence 0.22-0.26 (two views of five
+        or six: ``min_mono_confidence`` rejects them). The true heads at the
+        pass's start at night, at the image border, matched at 0.640-0.674
+        in one of their two or three images (scenes 3, 4, 7, 8 of the arm's
+        flights, scene 6 flown straight: unmapped before). Not lower than
+        ``threshold``: below it the bank accepts only at a predicted place,
+        where the best of the 3 x 3 around the prediction follows the
+        prediction, so its position is no evidence of the parallax (down to
+        the predicted 0.45, twelve false tracks came within 1.1-3.6 mm of
+        the plane, with confidence up to 0.44).
 
     Attributes
     ----------
@@ -292,7 +343,7 @@ class ScrewTracker:
                  single_min_right_ncc: float = 0.7, single_height_gate_m: float = 0.0015,
                  look_back_min_right_ncc: float = 0.7, look_back_max_misses: int = 2,
                  min_mono_travel_m: float = 0.019, right_view_gate_px: float = 2.0,
-                 initial_height_gate_m: float = INITIAL_HEIGHT_GATE_M) -> None:
+                 initial_height_gate_m: float = INITIAL_HEIGHT_GATE_M, weak_min_ncc: float = THRESHOLD) -> None:
         self.member = MemberEstimate.from_any(member)
         self.R = self.member.R_base_member()
         self.gate_px = float(gate_px)
@@ -321,6 +372,7 @@ class ScrewTracker:
         self.look_back_max_misses = int(look_back_max_misses)
         self.right_view_gate_px = float(right_view_gate_px)
         self.initial_height_gate_m = float(initial_height_gate_m)
+        self.weak_min_ncc = float(weak_min_ncc)
 
     def predicted_points(self, camera: object, T_base_camera: np.ndarray) -> np.ndarray:
         """(P, 3) where the tracks (>= ``min_predict_views`` views) meet the nominal head plane seen from a frame, ``base``.
@@ -331,7 +383,7 @@ class ScrewTracker:
         frame's camera meets the nominal plane (:meth:`detector_points`).
         """
         self._camera = camera
-        tracks = [t for t in self.tracks if t.position is not None and t.views >= self.min_predict_views]
+        tracks = [t for t in self.tracks if t.position is not None and t.detected_views >= self.min_predict_views]
         return self.detector_points(tracks, T_base_camera)
 
     def detector_points(self, tracks: list[Track], T_base_camera: np.ndarray) -> np.ndarray:
@@ -402,12 +454,19 @@ class ScrewTracker:
         return np.array(out, dtype=float).reshape(-1, 3)
 
     def update(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray) -> None:
-        """Add one frame's candidates.
+        """Add one frame's candidates, and its weak left-only matches as weak views.
+
+        A weak view (:func:`_left_only_rejects`, :attr:`Observation.weak`)
+        is associated like a candidate and counts as a view of its track;
+        only a track's detected views predict it into the next frames and
+        make it a look-back target (a weak view found at a prediction would
+        otherwise confirm its own track).
 
         Parameters
         ----------
         dets : FrameDetections
-            The frame's kept candidates (raw left pixels and 3D points).
+            The frame's kept candidates (raw left pixels and 3D points) and
+            rejected ones (``outside``).
         camera : PinholeCamera
             Raw left camera.
         T_base_camera : ndarray (4, 4)
@@ -415,6 +474,8 @@ class ScrewTracker:
         """
         self._camera = camera
         cands = _usable(dets.candidates)
+        n_det = len(cands)
+        cands += _usable(_left_only_rejects(dets, self.weak_min_ncc))
         live = [t for t in self.tracks if t.position is not None]
         pred, inside = self._project(live, camera, T_base_camera)
         for t, ok in zip(live, inside):
@@ -428,7 +489,7 @@ class ScrewTracker:
                 t = Track(self._next, expected=1)
                 self._next += 1
                 self.tracks.append(t)
-            t.observations.append(Observation(dets.index, c, np.asarray(T_base_camera, dtype=float)))
+            t.observations.append(Observation(dets.index, c, np.asarray(T_base_camera, dtype=float), k >= n_det))
             t.update_position()
 
     def _project(self, tracks: list[Track], camera: object,
@@ -483,7 +544,7 @@ class ScrewTracker:
         for there afterwards (:meth:`add_look_back`).
         """
         later = [t for t in self.tracks if t.position is not None and t.look_back_misses < self.look_back_max_misses
-                 and min(o.frame for o in t.observations) > frame]
+                 and t.detected_views and min(o.frame for o in t.observations) > frame]
         _, inside = self._project(later, camera, T_base_camera)
         return [t for t, ok in zip(later, inside) if ok]
 
@@ -574,10 +635,12 @@ class ScrewTracker:
             d = np.hypot(*(uv - p).T)
             k = int(np.argmin(d))
             if d[k] <= self.right_view_gate_px:
-                t.right_views.append((int(dets.index), float(cands[k].score)))
+                t.right_views.append((int(dets.index), float(cands[k].score),
+                                      np.asarray(T_base_right, float)[:3, 3].copy(), np.asarray(cands[k].p_base, float)))
 
     def add_seeded(self, dets: FrameDetections, camera: object, T_base_camera: np.ndarray,
-                   points_base: np.ndarray, right_views: list[list[tuple[int, float]]]) -> list[Candidate]:
+                   points_base: np.ndarray,
+                   right_views: list[list[tuple[int, float, np.ndarray, np.ndarray]]]) -> list[Candidate]:
         """Open tracks for heads other frames' right images found, at their predicted places in one left image.
 
         Parameters
@@ -591,8 +654,9 @@ class ScrewTracker:
             The frame's pose.
         points_base : ndarray (P, 3)
             The heads on the measured head plane, ``base``.
-        right_views : list of list of (int, float)
-            For each point, the (frame, NCC) of the right images that found it.
+        right_views : list of list of (int, float, ndarray, ndarray)
+            For each point, the right images that found it: (frame, NCC,
+            the right camera's centre, a point on the match's ray), ``base``.
 
         Returns
         -------
@@ -749,7 +813,10 @@ class ScrewTracker:
         threshold) is accepted when another frame's right image found the
         head where the pair placed it (``Track.right_views``): at the pass's
         end the right camera, 120 mm ahead, sees a head in the frames before
-        the one its left camera first sees it in.
+        the one its left camera first sees it in. A pair whose point is off
+        the plane is accepted when its right match and those right views
+        agree on a point within the gate (:meth:`_right_point`): then the
+        left match lies off the head along the baseline, the right ones on it.
         """
         if t.views != 1 or not t.stereo_views:
             return False
@@ -759,7 +826,63 @@ class ScrewTracker:
         if c.score < self.single_min_ncc and not t.right_views:
             return False
         h = t.stereo_height(self.head_origin, self.R[:, 2])
-        return h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m
+        if h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m:
+            return True
+        return self._right_placement(t, plane_offset_m) is not None
+
+    def _right_placement(self, t: Track, plane_offset_m: float) -> np.ndarray | None:
+        """A one-view track's position from its right rays on the head plane, when they place it and its pair does not.
+
+        None unless its pair's point is off the plane (beyond
+        ``single_height_gate_m``) and its right rays meet within the gate
+        (:meth:`_right_point`); else the mean of those rays' points on the
+        plane (the left match is off the head: :meth:`screws` takes this
+        position instead of the left ray's).
+        """
+        h = t.stereo_height(self.head_origin, self.R[:, 2])
+        if t.views != 1 or h is None or abs(h - plane_offset_m) <= self.single_height_gate_m:
+            return None
+        if self._right_point(t, plane_offset_m) is None:
+            return None
+        n = self.R[:, 2]
+        origin = self.head_origin + plane_offset_m * n
+        return np.mean([cr + float((origin - cr) @ n) / float(d @ n) * d for cr, d in self._right_rays(t)], axis=0)
+
+    def _right_rays(self, t: Track) -> list[tuple[np.ndarray, np.ndarray]]:
+        """A one-view track's right-camera rays, ``base`` (centre, unit direction): its pair's right match, its right views."""
+        c = next((o.candidate for o in t.observations if o.candidate.stereo and o.candidate.right_ray is not None), None)
+        rays = [] if c is None else [c.right_ray]
+        rays += [(np.asarray(cr, float), np.asarray(p, float)) for _, _, cr, p in t.right_views]
+        return [(cr, (p - cr) / np.linalg.norm(p - cr)) for cr, p in rays]
+
+    def _right_point(self, t: Track, plane_offset_m: float) -> np.ndarray | None:
+        """Where a one-view track's right rays meet, if within ``single_height_gate_m`` of the head plane, else None.
+
+        A dark phosphate head under the LED images as a bright disc with a
+        black crescent shadow beside it, and the left match can slide onto
+        the shadow along the baseline while the right match sits on the
+        head (scene 5, morning, 10/m, a pass-end head: its left match 1.7 px
+        off, its right match 0.03 px, the pair's point 3.45 mm off the
+        plane). The right camera's own views of the head -- its pair's right
+        match and another frame's right image (100 mm of travel at 10 images
+        per metre, the pair's 120 mm baseline) -- triangulate it without the
+        left match: the least-squares point of those rays (two or more).
+        """
+        rays = self._right_rays(t)
+        if len(rays) < 2:
+            return None
+        # Least squares: sum over rays of (I - d d^T)(x - c) = 0.
+        A = np.zeros((3, 3))
+        b = np.zeros(3)
+        for cr, d in rays:
+            P = np.eye(3) - np.outer(d, d)
+            A += P
+            b += P @ cr
+        if np.linalg.cond(A) > 1e8:
+            return None
+        x = np.linalg.solve(A, b)
+        h = float((x - self.head_origin) @ self.R[:, 2])
+        return x if abs(h - plane_offset_m) <= self.single_height_gate_m else None
 
     def motion_height(self, t: Track) -> float | None:
         """Height above the head plane of a track, from its motion parallax, metres (None if too few views).
@@ -818,7 +941,10 @@ class ScrewTracker:
         out = []
         for t in tracks:
             pos = t.position
-            if self._camera is not None:
+            right = self._right_placement(t, self.plane_offset_m)
+            if right is not None:
+                pos = right
+            elif self._camera is not None:
                 p = _on_plane(t.observations, self._camera, origin, axis)
                 if len(p):
                     med = np.median(p, axis=0)

@@ -115,13 +115,55 @@ def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
     res = locate_member(left, right, rig, T, method="robust", horizontal=True)
     n_near = len(calls)
     calls.clear()
+    wide = RobustParams().max_centre_frac  # no aim: both rings as wide as the gate
     old = locate_member(left, right, rig, T, method="robust", horizontal=True,
-                        params=RobustParams(aim_centre_frac=RobustParams().max_centre_frac))
+                        params=RobustParams(aim_centre_frac=wide, aim_ring_frac=wide))
     assert res.ok and old.ok, (res.reason, old.reason)
     assert np.array_equal(res.member.point, old.member.point) and res.member.width_m == old.member.width_m
     e = member_errors(res.member, member, T, horizontal=True)
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003, e
     assert 3 * n_near <= len(calls), (n_near, len(calls))
+
+
+@pytest.mark.slow
+def test_pairs_beyond_the_teach_poses_aim_wait_for_the_partner_search(monkeypatch):
+    """Seed 0, case B, run 4: the member is a partner pair whose centre line is
+    0.6 px from the image centre; the Hough edges' pairs are stripes on the
+    slab, five of them with their centre lines 29-42 px off (beyond the
+    teach poses' 40 mm at 0.9 m, 20.3 px: ``aim_ring_frac``'s 24 px; within
+    the 48 px of ``aim_centre_frac``). Tried ring by ring, the partner
+    search comes before them, and once the member is found they lie beyond
+    it plus ``ambiguity_px``: no pair beyond 24 px is measured (with one
+    ring of 48 px, as before, all five were), the same line."""
+    import screwsight.lgs.locate as loc
+    from screwsight.lgs.robust import RobustParams
+
+    left, right, rig, T, member, spacing, *_ = capture_run("B", 4, seed=0)
+    H, W = left.shape[:2]
+    centre = np.array([(W - 1) / 2.0, (H - 1) / 2.0])
+    tried = []  # centre-line distance (px) of each pair measured (its two edges refined again)
+    refine_edges = loc.refine_edges
+
+    def recording(edges, *a, **kw):
+        ea, eb = edges
+        oa = float(ea.offset(centre[None])[0])
+        ob = float(eb.offset(centre[None])[0]) * float(np.sign(ea.n @ eb.n))
+        tried.append(abs(oa + ob) / 2.0)
+        return refine_edges(edges, *a, **kw)
+
+    monkeypatch.setattr(loc, "refine_edges", recording)
+    res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+    near = list(tried)
+    tried.clear()
+    one_ring = RobustParams(aim_ring_frac=RobustParams().aim_centre_frac)
+    old = locate_member(left, right, rig, T, method="robust", horizontal=True, params=one_ring)
+    assert res.ok and old.ok, (res.reason, old.reason)
+    assert np.array_equal(res.member.point, old.member.point) and res.member.width_m == old.member.width_m
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003, e
+    ring_px = RobustParams().aim_ring_frac * H
+    assert max(near) < ring_px, near
+    assert sum(24.0 < d <= 48.0 for d in tried) == 5, tried
 
 
 @pytest.mark.slow

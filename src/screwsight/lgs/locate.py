@@ -416,6 +416,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     # The operator aims the camera at the member: it crosses near the centre.
     max_d = params.max_centre_frac * min(W, H)
     aim_px = params.aim_centre_frac * min(W, H)  # where the operator aims: tried first, the partner search's range
+    ring_px = params.aim_ring_frac * min(W, H)  # the teach poses' aim: tried first of all
     near = [p for p in pairs if p.distance_to(centre) <= max_d]
     # Tier 2, only when the Hough edges' pairs where the operator aims give
     # no member: pairs of an edge near the centre and a partner searched for
@@ -550,24 +551,36 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     tried = [0, 0, 0]
 
     def _queue() -> Iterator[tuple[int, Pair]]:
-        """(tier, pair) to try, in order: the Hough edges' pairs whose centre line passes within ``aim_px`` of
-        the centre (clean ones first), the partner pairs while nothing is verified, then the Hough edges'
-        pairs farther out (the members of Table 1 lie within 21 px; a far pair is tried only while it can
-        still be the nearest member or as near as it: ``ambiguity_px``). Each tier's pairs nearest the
-        centre first (the distance of the centre segment)."""
+        """(tier, pair) to try, in order, ring by ring of where the operator aims (the centre lines within
+        ``ring_px``, then within ``aim_px``): in each, the Hough edges' pairs (clean ones first), then the
+        partner pairs while nothing is verified (or the partner search has begun: it goes on, nearest first,
+        to make sure of the pairs as near as a member found); then the Hough edges' pairs farther out (the
+        members of Table 1 lie within 21 px; a far pair is tried only while it can still be the nearest
+        member or as near as it: ``ambiguity_px``). Each tier's pairs of a ring nearest the centre first (the
+        distance of the centre segment; the partner search's rings by it too)."""
         nonlocal partners
-        yield from ((0, p) for p in clean if p.line_distance_to(centre) <= aim_px)
-        yield from ((1, p) for p in rest if p.line_distance_to(centre) <= aim_px)
-        if not verified:
+        more = list(asked)  # partner pairs taken from the search and not yet tried
+        for lo, hi in ((-np.inf, ring_px), (ring_px, aim_px)):
+            yield from ((0, p) for p in clean if lo < p.line_distance_to(centre) <= hi)
+            yield from ((1, p) for p in rest if lo < p.line_distance_to(centre) <= hi)
+            if verified and partners is None:
+                continue
             # A partner pair is searched for only while it can still be tried.
             if partners is None:
                 partners = PartnerPairs(edges, gxl, gyl, centre, max_d, pairs, params, aim_px)
-            more = list(asked)
             while tried[2] < params.max_candidates:
                 # Only a pair that can still be tried (within ambiguity_px of
-                # the nearest member verified) is searched for: once a member
-                # is found, the search need not make sure of the next pair.
-                p = more.pop(0) if more else partners.next_within(best_dist + params.ambiguity_px)
+                # the nearest member verified) and lies in this ring is
+                # searched for: once a member is found, the search need not
+                # make sure of the next pair.
+                limit = best_dist + params.ambiguity_px if hi == aim_px else min(best_dist + params.ambiguity_px,
+                                                                                   ring_px)
+                if more:
+                    if more[0].distance_to(centre) > limit:
+                        break
+                    p = more.pop(0)
+                else:
+                    p = partners.next_within(limit)
                 if p is None:
                     break
                 yield 2, p

@@ -274,6 +274,19 @@ class RobustParams:
         on the slab 54 px off, the sixth partner pair, was refused only by
         the lowest-surface rule); the Hough edges' pairs beyond it last,
         while nothing nearer is verified.
+    aim_ring_frac : float
+        The teach poses' own aim, 0.05 of the image height (24 px): the image
+        centre is a point up to 40 mm beside the member at 0.9-1.1 m, so the
+        member's centre line passes within 40 mm x 456 px / 0.9 m = 20.3 px of
+        it (the Bumblebee2 rig's rectified focal length; the edges, its bends,
+        may add a pixel). Every tier's pairs within it are tried before any
+        beyond it (the Hough edges' pairs, then the partner search's): a
+        member found there is the nearest, and the pairs 24-48 px off
+        (``aim_centre_frac``) need then be tried only within
+        ``ambiguity_px`` of it. Before, the Hough edges' pairs out to 48 px
+        were all tried before the partner search began: seed 0, B 4 tried
+        five pairs of stripes on the slab 30-41 px off (22 ms) before the
+        partner search found its member 0.6 px off.
     section_px : float
         Length of the sections of the coarse search: 100 px, over which the
         disparity of a member seen 10 deg obliquely at 1 m changes by under
@@ -325,6 +338,7 @@ class RobustParams:
     coarse_along_px: float = 4.0
     max_partners_per_side: int = 2
     aim_centre_frac: float = 0.1
+    aim_ring_frac: float = 0.05
     head_mad: float = 3.0
     screw_head_diameter_m: float = 0.0085
     min_relief_px: float = 1.5

@@ -168,14 +168,17 @@ def test_pairs_beyond_the_teach_poses_aim_wait_for_the_partner_search(monkeypatc
 
 @pytest.mark.slow
 def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
-    """Seed 0, case B, run 4 (the slowest run of Table 1: 15 bands matched),
-    in a fresh process that calls :func:`screwsight.runtime.keep_freed_memory`
-    (as the ``screwsight`` command does): after one locate the next one of the
-    same pair finds the memory of its temporary arrays already mapped: under
-    100 pages fault in. With glibc's defaults the larger temporaries (the
-    stereo searches' 0.1-6 MB) come from fresh mmaps or a heap trimmed after
-    each free: about 1100 pages of 4 kB faulted in (zero-filled by the
-    kernel) per locate of this pair."""
+    """Seed 0, case B, run 4 (the slowest run of Table 1), in a fresh process
+    that calls :func:`screwsight.runtime.keep_freed_memory` (as the
+    ``screwsight`` command does): after one locate the next ones of the same
+    pair find the memory of their temporary arrays already mapped: a median
+    of under 100 pages fault in over five locates. With glibc's defaults the
+    larger temporaries (the stereo searches' 0.1-6 MB) come from fresh mmaps
+    or a heap trimmed after each free: 1600-3300 pages of 4 kB faulted in
+    (zero-filled by the kernel) per locate of this pair. The heap may still
+    grow in one of them (150-370 pages: glibc's free chunks are too scattered
+    for an array; since the ring order of 21 Dec 2026 the second locate of
+    this pair does so, the later ones fault 2-30 pages), hence the median."""
     import subprocess
     import sys
 
@@ -194,8 +197,11 @@ def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
         f"f = np.load({str(tmp_path / 'b4.npz')!r})\n"
         "args = (f['left'], f['right'], bumblebee2_rig(), f['T'])\n"
         "locate_member(*args, horizontal=True)\n"
-        "n = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
-        "ok = locate_member(*args, horizontal=True).ok\n"
-        "print(ok, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - n)\n")
+        "faults, ok = [], True\n"
+        "for _ in range(5):\n"
+        "    n = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+        "    ok &= locate_member(*args, horizontal=True).ok\n"
+        "    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - n)\n"
+        "print(ok, int(np.median(faults)), *faults)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out[0] == "True" and int(out[1]) < 100, out

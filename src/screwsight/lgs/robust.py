@@ -285,8 +285,8 @@ class RobustParams:
         (``aim_centre_frac``) need then be tried only within
         ``ambiguity_px`` of it. Before, the Hough edges' pairs out to 48 px
         were all tried before the partner search began: seed 0, B 4 tried
-        five pairs of stripes on the slab 30-41 px off (22 ms) before the
-        partner search found its member 0.6 px off.
+        five pairs 30-41 px off (stripes on the slab, a crossing strip: 22
+        ms) before the partner search found its member 0.6 px off.
     section_px : float
         Length of the sections of the coarse search: 100 px, over which the
         disparity of a member seen 10 deg obliquely at 1 m changes by under
@@ -1569,12 +1569,14 @@ def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_
     # +-1 px and an edge (``min_contrast``); offsets within 1 px of each
     # other pool their support (a partner 0.2 deg off parallel drifts by 1 px
     # over 300 px of edge).
-    hp = np.pad(h, ((0, 0), (1, 1)), constant_values=-np.inf)
+    # Padded by hand: np.pad's own overhead (30 us) was a fifth of this function's time per edge.
+    hp = np.full((h.shape[0], h.shape[1] + 2), -np.inf)
+    hp[:, 1:-1] = h
     peak = (h >= hp[:, :-2]) & (h >= hp[:, 2:]) & (h > params.min_contrast)
     cnt = peak.sum(0).astype(float)
     support = cnt + np.concatenate([[0.0], cnt[:-1]]) + np.concatenate([cnt[1:], [0.0]])
     need = 0.5 * params.min_edge_px / params.seed_step_px
-    sp = np.pad(support, 1, constant_values=-1.0)
+    sp = np.concatenate(([-1.0], support, [-1.0]))
     local = (support >= need) & (support >= sp[:-2]) & (support > sp[2:])
 
     def seed(k: int) -> EdgeLine:

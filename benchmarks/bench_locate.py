@@ -17,10 +17,10 @@ the median of three locates per method and pair after a warm-up, the methods
 alternating, and reports the distribution: median, p90, max, how many runs
 exceed 50 ms, and the slowest runs by name (CPU time, one OpenCV thread).
 
-Figures (21 Dec 2026, two runs, ``docs/lgs.md`` "Speed"): ours 20.5-22.8 ms CPU median over the six
-pairs, the slowest 30.7 ms (pair 3, where nothing is found; 50.8 ms for pair 5 in a load spike that took the
-paper's method to 126 ms on it), the paper's method 77.6-81.8 ms; over Table 1's seed-0 runs median 25-27,
-p90 44-46, max 104-111 ms (B 4), 4-5 of 55 over 50 ms.
+Figures (21 Dec 2026, the ring order, two runs, ``docs/lgs.md`` "Speed"): ours 24.2-26.6 ms CPU median over
+the six pairs, the slowest 33.2-34.5 ms (pair 3, where nothing is found), the paper's method 80.9-83.4 ms; over
+Table 1's seed-0 runs median 25-29, p90 39-45, max 64-98 ms (C 0 / B 4), 3-4 of 55 over 50 ms (min of N per
+run: B 4 53-58 ms, the only one over 50).
 """
 
 from __future__ import annotations

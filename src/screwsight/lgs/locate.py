@@ -416,7 +416,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     # The operator aims the camera at the member: it crosses near the centre.
     max_d = params.max_centre_frac * min(W, H)
     aim_px = params.aim_centre_frac * min(W, H)  # where the operator aims: tried first, the partner search's range
-    ring_px = params.aim_ring_frac * min(W, H)  # the teach poses' aim: tried first of all
+    ring_px = min(params.aim_ring_frac, params.aim_centre_frac) * min(W, H)  # the teach poses' aim: tried first
     near = [p for p in pairs if p.distance_to(centre) <= max_d]
     # Tier 2, only when the Hough edges' pairs where the operator aims give
     # no member: pairs of an edge near the centre and a partner searched for
@@ -573,8 +573,9 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                 # the nearest member verified) and lies in this ring is
                 # searched for: once a member is found, the search need not
                 # make sure of the next pair.
-                limit = best_dist + params.ambiguity_px if hi == aim_px else min(best_dist + params.ambiguity_px,
-                                                                                   ring_px)
+                limit = best_dist + params.ambiguity_px
+                if hi < aim_px:
+                    limit = min(limit, ring_px)  # the first ring's pairs only
                 if more:
                     if more[0].distance_to(centre) > limit:
                         break

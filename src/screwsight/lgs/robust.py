@@ -275,11 +275,12 @@ class RobustParams:
         the lowest-surface rule); the Hough edges' pairs beyond it last,
         while nothing nearer is verified.
     aim_ring_frac : float
-        The teach poses' own aim, 0.05 of the image height (24 px): the image
-        centre is a point up to 40 mm beside the member at 0.9-1.1 m, so the
-        member's centre line passes within 40 mm x 456 px / 0.9 m = 20.3 px of
-        it (the Bumblebee2 rig's rectified focal length; the edges, its bends,
-        may add a pixel). Every tier's pairs within it are tried before any
+        The teach poses' own aim, 0.05 of the image height (24 px; taken as
+        ``aim_centre_frac`` where that is less): the image centre is a point
+        up to 40 mm beside the member at 0.9-1.1 m, so the member's centre
+        line passes within 40 mm x 456 px / 0.9 m = 20.3 px of it (the
+        Bumblebee2 rig's rectified focal length; the edges, its bends, may
+        add a pixel). Every tier's pairs within it are tried before any
         beyond it (the Hough edges' pairs, then the partner search's): a
         member found there is the nearest, and the pairs 24-48 px off
         (``aim_centre_frac``) need then be tried only within

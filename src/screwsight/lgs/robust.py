@@ -274,6 +274,20 @@ class RobustParams:
         on the slab 54 px off, the sixth partner pair, was refused only by
         the lowest-surface rule); the Hough edges' pairs beyond it last,
         while nothing nearer is verified.
+    aim_ring_frac : float
+        The teach poses' own aim, 0.05 of the image height (24 px; taken as
+        ``aim_centre_frac`` where that is less): the image centre is a point
+        up to 40 mm beside the member at 0.9-1.1 m, so the member's centre
+        line passes within 40 mm x 456 px / 0.9 m = 20.3 px of it (the
+        Bumblebee2 rig's rectified focal length; the edges, its bends, may
+        add a pixel). Every tier's pairs within it are tried before any
+        beyond it (the Hough edges' pairs, then the partner search's): a
+        member found there is the nearest, and the pairs 24-48 px off
+        (``aim_centre_frac``) need then be tried only within
+        ``ambiguity_px`` of it. Before, the Hough edges' pairs out to 48 px
+        were all tried before the partner search began: seed 0, B 4 tried
+        five pairs 30-41 px off (stripes on the slab, a crossing strip: 22
+        ms) before the partner search found its member 0.6 px off.
     section_px : float
         Length of the sections of the coarse search: 100 px, over which the
         disparity of a member seen 10 deg obliquely at 1 m changes by under
@@ -325,6 +339,7 @@ class RobustParams:
     coarse_along_px: float = 4.0
     max_partners_per_side: int = 2
     aim_centre_frac: float = 0.1
+    aim_ring_frac: float = 0.05
     head_mad: float = 3.0
     screw_head_diameter_m: float = 0.0085
     min_relief_px: float = 1.5
@@ -1555,12 +1570,14 @@ def _partner_seeds(edge: EdgeLine, gx: np.ndarray, gy: np.ndarray, offset_range_
     # +-1 px and an edge (``min_contrast``); offsets within 1 px of each
     # other pool their support (a partner 0.2 deg off parallel drifts by 1 px
     # over 300 px of edge).
-    hp = np.pad(h, ((0, 0), (1, 1)), constant_values=-np.inf)
+    # Padded by hand: np.pad's own overhead (30 us) was a fifth of this function's time per edge.
+    hp = np.full((h.shape[0], h.shape[1] + 2), -np.inf)
+    hp[:, 1:-1] = h
     peak = (h >= hp[:, :-2]) & (h >= hp[:, 2:]) & (h > params.min_contrast)
     cnt = peak.sum(0).astype(float)
     support = cnt + np.concatenate([[0.0], cnt[:-1]]) + np.concatenate([cnt[1:], [0.0]])
     need = 0.5 * params.min_edge_px / params.seed_step_px
-    sp = np.pad(support, 1, constant_values=-1.0)
+    sp = np.concatenate(([-1.0], support, [-1.0]))
     local = (support >= need) & (support >= sp[:-2]) & (support > sp[2:])
 
     def seed(k: int) -> EdgeLine:

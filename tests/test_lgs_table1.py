@@ -128,12 +128,15 @@ def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
 def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
     """Seed 0, case B, run 4 (the slowest run of Table 1: 15 bands matched),
     in a fresh process that calls :func:`screwsight.runtime.keep_freed_memory`
-    (as the ``screwsight`` command does): after one locate the next one of the
-    same pair finds the memory of its temporary arrays already mapped: under
-    100 pages fault in. With glibc's defaults the larger temporaries (the
-    stereo searches' 0.1-6 MB) come from fresh mmaps or a heap trimmed after
-    each free: about 1100 pages of 4 kB faulted in (zero-filled by the
-    kernel) per locate of this pair."""
+    (as the ``screwsight`` command does): after two locates the next one of
+    the same pair finds the memory of its temporary arrays already mapped:
+    under 100 pages fault in (4-8 measured). With glibc's defaults the larger
+    temporaries (the stereo searches' 0.1-6 MB) come from fresh mmaps or a
+    heap trimmed after each free: about 1100 pages of 4 kB faulted in
+    (zero-filled by the kernel) per locate of this pair (4300 measured on 21
+    Dec 2026). (The second locate alone faulted 9-107 pages in, by where the
+    first one's blocks fell: the length of the temporary folder's path in
+    the script moved it.)"""
     import subprocess
     import sys
 
@@ -151,6 +154,7 @@ def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
         "from screwsight.sim.camera import bumblebee2_rig\n"
         f"f = np.load({str(tmp_path / 'b4.npz')!r})\n"
         "args = (f['left'], f['right'], bumblebee2_rig(), f['T'])\n"
+        "locate_member(*args, horizontal=True)\n"
         "locate_member(*args, horizontal=True)\n"
         "n = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
         "ok = locate_member(*args, horizontal=True).ok\n"

@@ -582,3 +582,65 @@ def test_above_at_bounds_the_heights_of_a_segment_below_a_disparity():
     T_down = T.copy()
     T_down[:3, :3] = T[:3, :3] @ np.diag([1.0, -1.0, -1.0])
     assert not _above_at(_Geometry(rig, T_down), -10.0, seg[None], [d])
+
+
+def _valley_face_view(line_mm: float = 4.0, dist: float = 1.0):
+    """A 25 mm face (150) ending on one side in a dark line ``line_mm`` wide (95: a bend strip and the
+    flange, shaded away from the light) against a slab as bright as the face (135-175), on the other in a
+    step to a dark band on the slab (85): scene 6's morning teach view.
+
+    Returns ``(rig, member, T, left, right)``."""
+    m = member([-1.0, -0.6, Z_FACE], [1.0, 0.7, Z_FACE])
+    ax = (m.end - m.start) / np.linalg.norm(m.end - m.start)
+    lat = np.cross([0.0, 0.0, 1.0], ax)
+    T = camera_below((m.start + m.end) / 2 + 0.004 * lat, dist, tilt_deg=4.0, yaw_deg=30.0, roll_axis=0.5)
+    line = -(m.width / 2 - line_mm / 2e3) * lat - [0.0, 0.0, 2e-4]  # on the face, drawn over it
+    dark = 0.1 * lat + [0.0, 0.0, 0.12 - 1e-4]  # on the slab, from under the face's centre outward
+    L, R = render_pair(rig := bumblebee2_rig(), T, [(m.start + line, m.end + line, line_mm / 1e3, 95),
+                                                    (m.start, m.end, m.width, 150),
+                                                    (m.start + dark, m.end + dark, 0.2, 85)],
+                       z_face=Z_FACE, seed=5, slab_level=(135, 175), face_texture=20.0)
+    return rig, m, T, L, R
+
+
+@pytest.mark.slow
+def test_a_face_ending_in_a_dark_line_against_a_bright_slab_is_found():
+    """The dark line's inner flank, where the face's gradient maximum is, lies inside the face by half the
+    line and the blur: the face measured 19.7 mm (refused, under 25 mm - 20 %) and the member was not found
+    (scene 6's teach view, docs/lgs.md step 5). Its edge is moved onto the line's centre: 22.8 mm, half the
+    line inside the face's 25 mm."""
+    rig, m, T, L, R = _valley_face_view()
+    res = locate_member(L, R, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    assert 22.0e-3 < res.member.width_m < 25.5e-3
+    e = member_errors(res.member, m, T, horizontal=True)
+    assert e["angle_deg"] < 0.1 and abs(e["lateral_m"]) < 1.5e-3 and abs(e["height_m"]) < 1.5e-3, e
+
+
+def test_face_boundary_moves_an_edge_onto_a_thin_line_and_leaves_a_step():
+    """``face_boundary``: a face's edge that is the inner flank of a dark line 3 px wide against a side as
+    bright as the face moves onto the line's centre (within 0.3 px); a plain step edge, and an edge whose
+    dark line beyond is wider than ``valley_px`` allows, stay where they are."""
+    import cv2
+
+    from screwsight.lgs.robust import EdgeLine, face_boundary
+
+    H, W = 200, 400
+    v = np.arange(H)[:, None] + np.zeros((1, W))
+    # The slab 160 above row 90, a dark line 95 on rows 90-92 (89.5-92.5 px, centre 91), the face 150 on
+    # rows 93-103, dark below.
+    img = np.where(v < 90, 160.0, np.where(v < 93, 95.0, np.where(v < 104, 150.0, 90.0)))
+    img = cv2.GaussianBlur(img, (0, 0), 0.7)
+    f, gx, gy = _gradients(img.astype(np.float32), 1.0)
+    p = RobustParams()
+    up = refine_edge(EdgeLine(np.array([0.0, 93.0]), np.array([1.0, 0.0]), np.array([0.0, 1.0]), 20.0, 380.0,
+                              360.0, 10.0), gx, gy, p)
+    low = refine_edge(EdgeLine(np.array([0.0, 104.0]), np.array([1.0, 0.0]), np.array([0.0, -1.0]), 20.0, 380.0,
+                               360.0, 10.0), gx, gy, p)
+    assert up.p[1] > 92.0  # the line's inner flank, not its centre
+    moved = face_boundary(up, np.array([0.0, -1.0]), gx, gy, p)
+    assert abs(moved.p[1] - 91.0) < 0.3 and np.allclose(moved.d, up.d) and np.allclose(moved.n, up.n)
+    assert face_boundary(low, np.array([0.0, 1.0]), gx, gy, p) is low
+    wide = np.where(v < 84, 160.0, np.where(v < 93, 95.0, np.where(v < 104, 150.0, 90.0)))
+    f, gx, gy = _gradients(cv2.GaussianBlur(wide, (0, 0), 0.7).astype(np.float32), 1.0)
+    assert face_boundary(refine_edge(up, gx, gy, p), np.array([0.0, -1.0]), gx, gy, p).p[1] > 92.0

@@ -27,8 +27,8 @@ from ..member import MemberEstimate, SteepMemberError
 from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
-from .robust import (BandMatch, Pair, PartnerPairs, RobustParams, _gradients, _sobel, find_edges, find_pairs,
-                     match_band, refine_edges)
+from .robust import (BandMatch, Pair, PartnerPairs, RobustParams, _gradients, _sobel, face_boundary, find_edges,
+                     find_pairs, match_band, refine_edges)
 
 __all__ = [
     "MemberEstimate",
@@ -643,6 +643,32 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         # (a C-38 carrying channel, 38-42 mm measured, is neither).
         tol = [params.width_tol] + [params.double_width_tol] * (len(widths) - 1)
         rel = [abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]
+        if np.isfinite(w_m) and w_m < widths[0] * (1.0 - params.width_tol):
+            # Narrower than any member: a face that ends in a thin line of the
+            # other shading (a bend and flange shaded away from the light,
+            # against a background as bright as the face) has its edge on the
+            # line's inner flank. Measured again with that edge on the line's
+            # centre, from the same stereo points (docs/lgs.md, step 5). One
+            # edge only, the other a step: a band between two such lines is
+            # as likely a strip between two gaps (Table 1, seed 0, B 4: a
+            # carrying channel's, 7.3 px, whose two moves made it a member).
+            a2, b2 = (face_boundary(e, e.n if (e.p - o.p) @ e.n > 0 else -e.n, gxl, gyl, params)
+                      for e, o in ((a, b), (b, a)))
+            rr2 = find_pairs([a2, b2], params_refined, between_test=False) if (a2 is a) != (b2 is b) else []
+            if rr2:
+                seg2 = rr2[0].centre_segment()
+                try:
+                    q2, v2, inl2 = _fit_in_plane(P, geom, geom.line_plane(seg2), horizontal, threshold_m=0.004)
+                except ValueError:
+                    inl2 = np.zeros(len(P), bool)
+                if inl2.sum() >= max(MIN_POINTS_3D, params.min_inlier_frac * len(P)):
+                    Pm2 = P[inl2].mean(axis=0)
+                    w2 = _face_width(geom, q2 + ((Pm2 - q2) @ v2) * v2, v2, geom.line_plane(a2.endpoints()),
+                                     geom.line_plane(b2.endpoints()))
+                    rel2 = [abs(w2 - wx) / wx - t for wx, t in zip(widths, tol)]
+                    if np.isfinite(w2) and min(rel2) <= 0:
+                        rp, a, b, seg, q, v, inl, w_m, rel = rr2[0], a2, b2, seg2, q2, v2, inl2, w2, rel2
+                        dist_c = rp.distance_to(centre)
         if not np.isfinite(w_m) or min(rel) > 0:
             rejected.append(f"face width {w_m * 1e3:.1f} mm is not a member's")
             continue

@@ -46,6 +46,7 @@ __all__ = [
     "find_pairs",
     "find_partner_edges",
     "find_partner_pairs",
+    "face_boundary",
     "PartnerPairs",
     "match_band",
     "sample_image",
@@ -278,6 +279,17 @@ class RobustParams:
         Length of the sections of the coarse search: 100 px, over which the
         disparity of a member seen 10 deg obliquely at 1 m changes by under
         1 px (it changes by about 5 px over the whole view).
+    valley_px : float
+        How far beyond a pair's edge its face may end, px, where the face's
+        boundary is a thin line of the other shading (:func:`face_boundary`):
+        a joist's bend strip (2 mm at 25 deg, 1.8 mm across) and its flange
+        seen edge-on, shaded away from the light, against a background as
+        bright as the face. The gradient maximum of the face's polarity is
+        then the line's inner flank, inside the face by half the line and
+        the blur; the boundary is the line's centre. 3 px: the refinement's
+        own ``search_px``; scene 6's teach view puts the inner flank 2.1-2.3 px
+        inside the true boundary at 1.0 m (its line's centre 0.4 px inside),
+        where 25 mm are 11.2 px.
     """
 
     blur_sigma_px: float = 1.0
@@ -328,6 +340,7 @@ class RobustParams:
     head_mad: float = 3.0
     screw_head_diameter_m: float = 0.0085
     min_relief_px: float = 1.5
+    valley_px: float = 3.0
 
 
 @dataclass
@@ -872,6 +885,83 @@ def _fit_edge_lines(edges: list[EdgeLine], params: RobustParams, pts: np.ndarray
         out[k] = EdgeLine(np.array([cx[k], cy[k]]), np.array([dnx[k], dny[k]]), np.array([nnx[k], nny[k]]),
                           float(lo[k]), float(hi[k]), float(nrun[k] * step), float(contrast[k]), float(rms[k]))
     return out
+
+
+def face_boundary(edge: EdgeLine, outward: np.ndarray, gx: np.ndarray, gy: np.ndarray,
+                  params: RobustParams = RobustParams()) -> EdgeLine:
+    """The edge of a face moved out onto the face's boundary where that is a thin line of the other shading.
+
+    A rolled joist ends in a bend strip (25 deg) and its flange: seen from
+    below, a line 1-3 px wide whose shading differs from the face's. Against
+    a background darker than the face the line is lost in the step; against
+    one as bright as the face (or brighter, a dark face's against one as
+    dark) it is a valley (a ridge) and the gradient maximum of the face's
+    polarity, where the edge was put, is its INNER flank: inside the face by
+    half the line and the blur (scene 6's teach view: 2.1-2.3 px of the
+    11.2 px a 25 mm face is at 1 m, faces of 19.8-19.9 mm, refused; in the
+    afternoon the line's outer side is the slab's shading, 2.7 grey levels
+    per px, under ``min_contrast``). The boundary is the
+    line's centre, where the gradient along ``edge.n`` changes sign
+    (0.4 px inside the true boundary there): found in each sample across
+    the edge (every ``params.sample_step_px``) within ``params.valley_px``
+    outward, with the line's outer flank (a gradient of the other sign, at
+    least a third of the edge's contrast and 1 grey level/px, the
+    refinement's test of an edge sample) within twice that. Where at least
+    half of the samples show such a line the edge is moved, parallel, by the
+    median of their crossings; otherwise it is returned as it is.
+
+    The locator asks for it only for a pair whose face measured narrower
+    than a member (``locate``, the width check), and takes it only where
+    one of the two edges moves: beyond a correct step edge the flange's
+    side seen obliquely can dip too (Table 1, seed 0, B 0: a dip 9 grey
+    levels deep past a step of 34), and moving every pair's edges this way
+    moved 12 lines of Table 1's 220 runs (seeds 0-3) by up to 13.7 mm, lost
+    2 members and took a carrying channel for one; with both edges of a
+    narrow pair moved, that channel's 7.3 px strip between two dark lines
+    (seed 0, B 4) measured 26.4 mm and displaced the joist.
+
+    Parameters
+    ----------
+    edge : EdgeLine
+        A refined edge of a pair (rectified left px).
+    outward : ndarray, shape (2,)
+        Unit normal pointing away from the face (away from the pair's other
+        edge): ``edge.n`` for a face darker than its sides, ``-edge.n`` for a
+        brighter one.
+    gx, gy : ndarray, shape (H, W), float32
+        Gradients of the rectified left image (the edge stage's smoothing).
+    params : RobustParams
+
+    Returns
+    -------
+    EdgeLine
+        ``edge`` itself, or a copy moved along ``outward``.
+    """
+    step = 0.25
+    t = np.arange(0.0, 2.0 * params.valley_px + 1e-9, step)
+    s = np.arange(edge.s0, edge.s1 + 1e-9, params.sample_step_px)
+    if len(s) < 10:
+        return edge
+    P = _grid_points(edge.p, edge.d, np.asarray(outward, float), s, t)
+    # The gradient along the brighter side's normal: positive at the edge,
+    # negative beyond a line of the other shading.
+    k = sample_image(gx, P) * edge.n[0] + sample_image(gy, P) * edge.n[1]
+    ok = np.all(np.isfinite(k), axis=1) & (k[:, 0] > 0)
+    neg = k < 0
+    j = np.argmax(neg, axis=1)  # the first sample of the other sign (0: none)
+    ok &= j > 0
+    rows = np.flatnonzero(ok)
+    jr = j[rows]
+    k0, k1 = k[rows, jr - 1], k[rows, jr]
+    tz = t[jr - 1] + step * k0 / (k0 - k1)
+    thr = max(1.0, edge.contrast / 3.0)  # the refinement's test of an edge sample (_fit_edge_profiles)
+    outer = np.where(t[None, :] >= t[jr - 1][:, None], k[rows], np.inf).min(axis=1)
+    line = (tz <= params.valley_px) & (outer <= -thr)
+    if line.sum() < 0.5 * len(s):
+        return edge
+    shift = float(_median(tz[line]))
+    return EdgeLine(edge.p + shift * np.asarray(outward, float), edge.d.copy(), edge.n.copy(), edge.s0, edge.s1,
+                    edge.support_px, edge.contrast, edge.residual_px)
 
 
 @dataclass

@@ -394,9 +394,19 @@ def _right_view(rig, T_base_right, p, *, score=0.75, offset_px=0.0, index=0):
     (0.65, 0.8, 0.0, 5.0, False),     # ... a candidate 5 px (3 mm) off the prediction is another point
     (0.65, 0.6, 0.0, 0.3, False),     # the frame's own pair must still agree (right NCC >= 0.7)
     (0.65, 0.8, 0.0095, 0.3, False),  # on the member face: the height gate still applies
+    # A weak right match (the right check scores only the cross; scene 12's pass-end head, 10/m:
+    # left 0.89, right 0.68), a strong left one: the same rule, another right image stands in for it.
+    (0.89, 0.68, 0.0, None, False),
+    (0.89, 0.68, 0.0, 0.3, True),
+    (0.89, 0.68, 0.0, 5.0, False),
+    (0.89, 0.68, 0.0095, 0.3, False),
 ])
-def test_single_view_with_a_weak_left_match_needs_another_right_image(rig, left, right, dh, offset_px, mapped):
-    """A pass-end head: the left camera sees it in the last frame only, the right one (120 mm ahead) before."""
+def test_single_view_with_a_weak_match_needs_another_right_image(rig, left, right, dh, offset_px, mapped):
+    """A pass-end head: the left camera sees it in the last frame only, the right one (120 mm ahead) before.
+
+    One of the pair's matches weak (left < 0.7 or right < 0.7): another frame's right image must find
+    it where the pair placed it; both weak: out.
+    """
     trk = ScrewTracker(MEMBER)
     p = screw_positions_along(MEMBER, [0.15])[0]
     n = MEMBER.R_base_member()[:, 2]
@@ -405,8 +415,8 @@ def test_single_view_with_a_weak_left_match_needs_another_right_image(rig, left,
     T_prev = _up(-0.1)
     T_base_right = T_prev @ invert_transform(rig.T_right_left)
     targets = trk.right_view_targets(0, rig.right, T_base_right)
-    if right >= trk.single_min_right_ncc:
-        assert len(targets) == 1  # the head is in the previous frame's right image
+    # the head is in the previous frame's right image: searched there when exactly one side is weak
+    assert len(targets) == int((left < trk.single_min_ncc) + (right < trk.single_min_right_ncc) == 1)
     assert trk.right_view_targets(1, rig.right, T @ invert_transform(rig.T_right_left)) == []  # not its own frame
     if offset_px is not None and targets:
         trk.add_right_views(_right_view(rig, T_base_right, p, offset_px=offset_px, index=0), rig.right,

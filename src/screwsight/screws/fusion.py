@@ -277,7 +277,9 @@ class ScrewTracker:
         within the gate of the measured head plane
         (:meth:`_accept_single`). On the simulator's passes of scenes 1-6
         the true one-view screws had 0.72-0.85 / 0.70-0.87 / <= 1.17 mm,
-        the false single stereo tracks near the plane NCC <= 0.63.
+        the false single stereo tracks near the plane NCC <= 0.63. One of
+        the two below its threshold needs another frame's right image
+        (:meth:`_weak_sides`).
     look_back_min_right_ncc : float
         Right-image NCC a view found by the look-back
         (:meth:`add_look_back`) needs.
@@ -592,19 +594,20 @@ class ScrewTracker:
     def right_view_targets(self, frame: int, camera_right: object, T_base_right: np.ndarray) -> list[Track]:
         """One-view tracks that another frame's right image may confirm (:meth:`add_right_views`).
 
-        A track seen in one left image, confirmed there by the right image
-        (NCC >= ``single_min_right_ncc``) but with a left match below
-        ``single_min_ncc``, not yet found in another right image, first seen
-        in a frame other than ``frame``, whose position on the measured head
-        plane projects ``edge_margin_px`` inside the right image of
-        ``frame`` (pose ``T_base_right``).
+        A track seen in one left image, confirmed there by the right image,
+        one of whose pair's two matches is weak (:meth:`_weak_sides`: a left
+        match below ``single_min_ncc`` or a right one below
+        ``single_min_right_ncc``, not both), not yet found in another right
+        image, first seen in a frame other than ``frame``, whose position on
+        the measured head plane projects ``edge_margin_px`` inside the right
+        image of ``frame`` (pose ``T_base_right``).
         """
         todo = []
         for t in self.tracks:
             if t.position is None or t.views != 1 or t.right_views or t.observations[0].frame == frame:
                 continue
             c = t.observations[0].candidate
-            if c.stereo and c.score < self.single_min_ncc and (c.right_score or -1.0) >= self.single_min_right_ncc:
+            if c.stereo and self._weak_sides(c) == 1:
                 todo.append(t)
         _, inside = self._project(todo, camera_right, T_base_right)
         return [t for t, ok in zip(todo, inside) if ok]
@@ -808,9 +811,10 @@ class ScrewTracker:
         disparity), the member face is 9.5 mm above the heads. Accepted: a
         strong match in both images (NCC >= ``single_min_ncc`` left,
         ``single_min_right_ncc`` right) triangulated within
-        ``single_height_gate_m`` of the measured head plane. A weaker left
-        match (below ``single_min_ncc``, still above the detector's
-        threshold) is accepted when another frame's right image found the
+        ``single_height_gate_m`` of the measured head plane. A pair with one
+        weaker match (:meth:`_weak_sides`: left below ``single_min_ncc`` or
+        right below ``single_min_right_ncc``, still above the detector's
+        thresholds) is accepted when another frame's right image found the
         head where the pair placed it (``Track.right_views``): at the pass's
         end the right camera, 120 mm ahead, sees a head in the frames before
         the one its left camera first sees it in. A pair whose point is off
@@ -821,14 +825,28 @@ class ScrewTracker:
         if t.views != 1 or not t.stereo_views:
             return False
         c = next(o.candidate for o in t.observations if o.candidate.stereo)
-        if (c.right_score or -1.0) < self.single_min_right_ncc:
-            return False
-        if c.score < self.single_min_ncc and not t.right_views:
+        weak = self._weak_sides(c)
+        if weak == 2 or (weak and not t.right_views):
             return False
         h = t.stereo_height(self.head_origin, self.R[:, 2])
         if h is not None and abs(h - plane_offset_m) <= self.single_height_gate_m:
             return True
         return self._right_placement(t, plane_offset_m) is not None
+
+    def _weak_sides(self, c: Candidate) -> int:
+        """How many of a stereo candidate's two matches are weak: left NCC < ``single_min_ncc``, right < ``single_min_right_ncc``.
+
+        A one-view track with one weak side needs another image, another
+        frame's right one (``Track.right_views``), to stand in for it
+        (:meth:`_accept_single`); with both weak it stays out. The false
+        one-view stereo tracks near the head plane are weak on both sides
+        (left 0.60-0.63, right 0.57-0.69 on scenes 1-6). A right match is
+        weaker than its left one where the right check scores only the cross
+        (inside 0.9 head radii) while the left bank scores the whole head on
+        its ground: the pass-end head of scene 12 (afternoon and night, 10
+        images per metre) matched left 0.89 / 0.88, right 0.68 / 0.70.
+        """
+        return int(c.score < self.single_min_ncc) + int((c.right_score or -1.0) < self.single_min_right_ncc)
 
     def _right_placement(self, t: Track, plane_offset_m: float) -> np.ndarray | None:
         """A one-view track's position from its right rays on the head plane, when they place it and its pair does not.

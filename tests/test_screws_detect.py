@@ -379,3 +379,30 @@ def test_right_map_reused_up_to_its_own_tolerance(rig, scene):
     assert len(sa) == len(sb) >= 2
     # 0.34 px of window shift moves the right subpixel peak <= ~0.2 px (0.12 mm in the plane), x Z / b = 2.4 in height
     assert np.abs(sa - sb).max() < 3e-4
+
+
+@pytest.mark.parametrize("end", [0, -1])
+def test_a_whole_head_at_the_image_end_is_searched(rig, end):
+    """A head whose template window just fits inside the image is searched, at either end of the strip.
+
+    The bank's +-1 px search around a seed once had to fit inside the image too, which cut one strip
+    column (0.4-0.6 px at the image's ends) off where a whole head is in view (scene 11 at night, 30/m:
+    a pass-start head at u = 7.20 px in its second image, the search from 7.38: one view, unmapped).
+    The places of that search whose window leaves the image are not scored.
+    """
+    from screwsight.evaluate.metrics import project_screws
+
+    T = pass_pose(0.0)
+    det = ScrewDetector()
+    ps, w = det._pass_strips(MEMBER, T, rig.left, (rig.left.width, rig.left.height))
+    row = int(round(-w.t0 / w.res))  # the member's centre line
+    col = np.flatnonzero(ps.inside[row])[end]
+    # the old reach (window and search inside the image) stops one column short of it
+    assert not ps.inside[row, col - 1 if end == 0 else col + 1]
+    p = w.plane_points(np.array([float(row)]), np.array([float(col)]))[0]
+    uv, dpx, whole = project_screws(p[None], np.array([0.008]), rig.left, T)
+    assert whole[0]
+    L, R = stereo(rig, T, [SyntheticScrew(p)])
+    fd = det.detect(L, rig.left, T, MEMBER, right_gray=R, rig=rig)
+    d = [np.hypot(c.u - uv[0, 0], c.v - uv[0, 1]) for c in fd.candidates]
+    assert len(d) == 1 and d[0] < 1.0

@@ -310,6 +310,8 @@ _PARABOLA_COLS = np.array([[0, -1], [0, 0], [0, 1]])
 # The same samples in a flattened 3 x 3 (the bank's search around a seed):
 # rows through (0, 1), (1, 1), (2, 1) in column 0, columns through (1, 0), (1, 1), (1, 2) in column 1.
 _BANK_PARABOLA = np.array([[1, 3], [4, 4], [7, 5]])
+# The (row, col) offsets of the bank's 3 x 3 places around a seed, row-major (:func:`_window_index`'s order).
+_BANK_PLACES = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)])
 
 
 def _peak_offsets(z: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -504,6 +506,10 @@ class _PassStrips:
         Where a seed may lie: a head centre within the member (plus the
         lateral margin), its template and search inside the image; ``ok2``
         the same at half resolution.
+    inside : ndarray (rows, cols) bool
+        Where a template window centred there lies inside the image (and
+        the bank's search around it inside the strip array): the bank scores
+        only those places; ``rim`` where some of its places are not.
     right : StripWarp or None
         The right camera's strip on the same grid, ``right_margin`` px wider
         on every side; ``right_bad`` its summed-area table of pixels outside
@@ -514,6 +520,8 @@ class _PassStrips:
     left: StripWarp
     ok: np.ndarray
     ok2: np.ndarray
+    inside: np.ndarray
+    rim: np.ndarray
     right: StripWarp | None = None
     right_margin: int = 0
     right_bad: np.ndarray | None = None
@@ -792,11 +800,22 @@ class ScrewDetector:
         n, half, srch = self.tsize, self.tsize // 2, self._srch
         rows, cols = w.shape
         # Where a head centre may lie: within the member (+ margin) across it, and
-        # where a template window plus the +-srch search lies inside the image
-        # (the grid keeps its rows on the member along the pass: fixed per pass).
-        ok = cv2.erode(w.valid.astype(np.uint8), np.ones((n + 2 * srch, n + 2 * srch), np.uint8)).astype(bool)
-        ok[:, : half + srch] = False
-        ok[:, cols - half - srch:] = False
+        # where its template window lies inside the image (the grid keeps its rows
+        # on the member along the pass: fixed per pass). Not the window plus the
+        # bank's +-srch search around a seed: that cut one strip column (0.4-0.6 px
+        # at the image's ends) off where a whole head is in view, and a pass-start
+        # head there, whole in the image, was never searched (scene 11 at night,
+        # 30/m: frame 1, u = 7.20 px against the search's 7.38). The search's
+        # places whose window leaves the image are not scored (``inside``).
+        inside = cv2.erode(w.valid.astype(np.uint8), np.ones((n, n), np.uint8)).astype(bool)
+        # (and the search's windows inside the strip array: _patches cuts them there)
+        inside[:, : half + srch] = False
+        inside[:, cols - half - srch:] = False
+        inside[: half + srch] = False
+        inside[rows - half - srch:] = False
+        ok = inside.copy()
+        # The seeds whose whole search fits in the image need no check (nearly all).
+        rim = inside & ~cv2.erode(w.valid.astype(np.uint8), np.ones((n + 2 * srch,) * 2, np.uint8)).astype(bool)
         t_max = m.width_m / 2 + self.lateral_margin_m
         ok[: max(int(np.floor((-t_max - w.t0) / w.res)), half + srch)] = False
         ok[min(int(np.ceil((t_max - w.t0) / w.res)), rows - 1 - half - srch) + 1:] = False
@@ -804,7 +823,7 @@ class ScrewDetector:
         # (Already so: a seed's subpixel step reads the 3 x 3 around its peak.)
         ok2[[0, -1]] = False
         ok2[:, [0, -1]] = False
-        ps = self._strips[key] = _PassStrips(key, w, ok, ok2)
+        ps = self._strips[key] = _PassStrips(key, w, ok, ok2, inside, rim)
         return ps, w
 
     def _right_strip(self, ps: _PassStrips, warp: StripWarp, T_base_right: np.ndarray, cam_r: object,
@@ -943,6 +962,14 @@ class ScrewDetector:
         # NCC of the bank on a (2 srch + 1)^2 neighbourhood of each seed: one
         # gather of every patch, one matrix product for every template.
         ncc = self._bank.zncc(_patches(S, sr, sc, n + 2 * srch, self._bank_index))
+        # A seed at the image's end: the places of its search whose window leaves
+        # the image read the warp's replicated border, not the image: not scored.
+        e = np.flatnonzero(ps.rim[sr, sc])
+        if len(e):
+            out_ = ~ps.inside[sr[e, None] + _BANK_PLACES[:, 0], sc[e, None] + _BANK_PLACES[:, 1]]  # (E, P)
+            sub = ncc[e]
+            sub[out_] = -1.0
+            ncc[e] = sub
         i = np.arange(len(sr))
         per_t = ncc.max(axis=1)  # (K, T): each template's best over the neighbourhood
         best_t = per_t.argmax(axis=1)

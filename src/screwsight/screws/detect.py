@@ -504,8 +504,8 @@ class _PassStrips:
         The left strip as made (the frames' warps are :meth:`StripWarp.shifted` copies).
     ok : ndarray (rows, cols) bool
         Where a seed may lie: a head centre within the member (plus the
-        lateral margin), its template and search inside the image; ``ok2``
-        the same at half resolution.
+        lateral margin), its template window inside the image; ``ok2`` the
+        same at half resolution.
     inside : ndarray (rows, cols) bool
         Where a template window centred there lies inside the image (and
         the bank's search around it inside the strip array): the bank scores
@@ -963,7 +963,8 @@ class ScrewDetector:
         # gather of every patch, one matrix product for every template.
         ncc = self._bank.zncc(_patches(S, sr, sc, n + 2 * srch, self._bank_index))
         # A seed at the image's end: the places of its search whose window leaves
-        # the image read the warp's replicated border, not the image: not scored.
+        # the image read the warp's replicated border, not the image: not scored
+        # (the subpixel step then leans away from them; the cross search re-places it).
         e = np.flatnonzero(ps.rim[sr, sc])
         if len(e):
             out_ = ~ps.inside[sr[e, None] + _BANK_PLACES[:, 0], sc[e, None] + _BANK_PLACES[:, 1]]  # (E, P)

@@ -17,7 +17,7 @@ screws along the pass:
 4. *look back* (``map_pass``): after the pass every frame is searched again
    for the screws first detected in a later frame
    (:meth:`ScrewTracker.look_back_targets`, :meth:`ScrewTracker.add_look_back`),
-   and a one-view track with a weak left match is searched in the other
+   and a one-view track with one weak match of its pair is searched in the other
    frames' right images (:meth:`ScrewTracker.right_view_targets`,
    :meth:`ScrewTracker.add_right_views`); last, the right images seed the
    pass-end heads whole in one left image that the left seeds missed
@@ -834,7 +834,7 @@ class ScrewTracker:
         return self._right_placement(t, plane_offset_m) is not None
 
     def _weak_sides(self, c: Candidate) -> int:
-        """How many of a stereo candidate's two matches are weak: left NCC < ``single_min_ncc``, right < ``single_min_right_ncc``.
+        """How many of a stereo candidate's two matches are weak (left < ``single_min_ncc``, right < ``single_min_right_ncc``).
 
         A one-view track with one weak side needs another image, another
         frame's right one (``Track.right_views``), to stand in for it

@@ -341,7 +341,7 @@ def _look_back(used: list, rig: object, member: MemberEstimate, det: ScrewDetect
 
 
 def _right_views(used: list, rig: object, member: MemberEstimate, det: ScrewDetector, trk: ScrewTracker) -> None:
-    """Search the other frames' right images for the one-view tracks with a weak left match.
+    """Search the other frames' right images for the one-view tracks with one weak match (left or right).
 
     At the pass's end a head enters the left view in the last frame only,
     while the right camera (120 mm ahead) has seen it in the frames before.
@@ -349,7 +349,7 @@ def _right_views(used: list, rig: object, member: MemberEstimate, det: ScrewDete
     track's position predicted (the left-only thresholds apply: no stereo
     check); a candidate at the predicted place is one more image of the head
     (:meth:`ScrewTracker.add_right_views`), which lets the one-view rule take
-    a left match below its NCC threshold.
+    a pair whose left or right match is below its NCC threshold.
     """
     plane = trk.gate_plane_offset()
     T_left_right = invert_transform(rig.T_right_left)

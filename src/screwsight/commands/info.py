@@ -94,13 +94,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"screwsight info: warning: {w}", file=sys.stderr)
     # The colour comes from the first readable image; an unreadable one is a
     # warning without --check (the summary is still right), a listed problem with it.
-    summary = rec.summary(read_first_image=False)
-    if not args.check and rec.frames:
-        try:
-            summary["color"] = "rgb" if rec.frames[0].load_left().ndim == 3 else "mono"
-        except ImageError as exc:
-            print(f"screwsight info: warning: frame {rec.frames[0].index}: {exc} (colour unknown; --check reads "
-                  "every image)", file=sys.stderr)
+    try:
+        summary = rec.summary(read_first_image=not args.check)
+    except ImageError as exc:  # without --check: the first left image, read for the colour
+        print(f"screwsight info: warning: frame {rec.frames[0].index}: {exc} (colour unknown; --check reads "
+              "every image)", file=sys.stderr)
+        summary = rec.summary(read_first_image=False)
     bad: list[str] = []
     if args.check:
         for f in rec.frames:

@@ -547,6 +547,18 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                         f"{far.coarse_disparity:.0f} px, {bm.coarse_zncc:.2f} at {bm.coarse_disparity:.0f} px)")
         return q, v, inl, P, seg, source
 
+    # Single faces within width_tol, double ones within double_width_tol
+    # (a C-38 carrying channel, 38-42 mm measured, is neither).
+    tol = [params.width_tol] + [params.double_width_tol] * (len(widths) - 1)
+
+    def _width(P, q, v, inl, ea, eb) -> tuple[float, list[float]]:
+        """The face width between the planes of edges ``ea``, ``eb`` at the inliers' centroid on the line
+        (``q``, ``v``), m, and by how much it misses each member width's tolerance (<= 0: that member's)."""
+        Pm = P[inl].mean(axis=0)
+        w = _face_width(geom, q + ((Pm - q) @ v) * v, v, geom.line_plane(ea.endpoints()),
+                        geom.line_plane(eb.endpoints()))
+        return w, [abs(w - wx) / wx - t for wx, t in zip(widths, tol)]
+
     best_dist = np.inf
     tried = [0, 0, 0]
 
@@ -648,15 +660,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         # shadow): the member hangs lowest, so no candidate far above it is
         # the member (see the end).
         surfaces_z.append(float(q[2]))
-        Pm = P[inl].mean(axis=0)
-        Pm = q + ((Pm - q) @ v) * v
-        na = geom.line_plane(a.endpoints())
-        nb = geom.line_plane(b.endpoints())
-        w_m = _face_width(geom, Pm, v, na, nb)
-        # Single faces within width_tol, double ones within double_width_tol
-        # (a C-38 carrying channel, 38-42 mm measured, is neither).
-        tol = [params.width_tol] + [params.double_width_tol] * (len(widths) - 1)
-        rel = [abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]
+        w_m, rel = _width(P, q, v, inl, a, b)
         if np.isfinite(w_m) and w_m < widths[0] * (1.0 - params.width_tol):
             # Narrower than any member: a face that ends in a thin line of the
             # other shading (a bend and flange shaded away from the light,
@@ -676,10 +680,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                 except ValueError:
                     inl2 = np.zeros(len(P), bool)
                 if inl2.sum() >= max(MIN_POINTS_3D, params.min_inlier_frac * len(P)):
-                    Pm2 = P[inl2].mean(axis=0)
-                    w2 = _face_width(geom, q2 + ((Pm2 - q2) @ v2) * v2, v2, geom.line_plane(a2.endpoints()),
-                                     geom.line_plane(b2.endpoints()))
-                    rel2 = [abs(w2 - wx) / wx - t for wx, t in zip(widths, tol)]
+                    w2, rel2 = _width(P, q2, v2, inl2, a2, b2)
                     if np.isfinite(w2) and min(rel2) <= 0:
                         rp, a, b, seg, q, v, inl, w_m, rel = rr2[0], a2, b2, seg2, q2, v2, inl2, w2, rel2
                         dist_c = rp.distance_to(centre)

@@ -167,6 +167,44 @@ def test_pairs_beyond_the_teach_poses_aim_wait_for_the_partner_search(monkeypatc
 
 
 @pytest.mark.slow
+def test_bands_set_aside_far_above_the_member_are_not_matched(monkeypatch):
+    """Seed 3, case B, run 9: four stripes on the slab near the centre (coarse
+    disparity 37-38 px) are refused by the relief test and set aside; the
+    member is found at 56 px, 0.4 m lower. Whether a set-aside band is a
+    surface under the member (the lowest-surface rule) needs its face
+    matched only where its disparity can reach below the member less
+    ``above_margin_m``: 38 + 6 (the face match's range) + 4 + 1.5 (a
+    chunk's search and reach) = 49.5 px cannot, so none of the four is
+    matched (before, each took a face match and an edges match that gave
+    up after their coarse stage: eight calls)."""
+    import screwsight.lgs.locate as loc
+
+    left, right, rig, T, member, spacing, *_ = capture_run("B", 9, seed=3)
+    match_band, above_at = loc.match_band, loc._above_at
+    measured, bounds = [], []
+
+    def recording_match(*a, **kw):
+        if kw.get("give_up") is not None:
+            measured.append(a[6])
+        return match_band(*a, **kw)
+
+    def recording_bound(geom, z_m, ends, d_px):
+        out = above_at(geom, z_m, ends, d_px)
+        bounds.append((np.asarray(d_px).tolist(), out))
+        return out
+
+    monkeypatch.setattr(loc, "match_band", recording_match)
+    monkeypatch.setattr(loc, "_above_at", recording_bound)
+    res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003, e
+    assert res.extras["disparity"] > 50.0
+    assert measured == [], measured
+    assert len(bounds) == 4 and all(out and d[0] < 50.0 for d, out in bounds), bounds
+
+
+@pytest.mark.slow
 def test_a_second_locate_reuses_the_first_ones_memory(tmp_path):
     """Seed 0, case B, run 4 (the slowest run of Table 1), in a fresh process
     that calls :func:`screwsight.runtime.keep_freed_memory` (as the

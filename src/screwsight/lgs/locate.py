@@ -27,8 +27,8 @@ from ..member import MemberEstimate, SteepMemberError
 from ..transforms import check_rigid, transform_points
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
-from .robust import (BandMatch, Pair, PartnerPairs, RobustParams, _gradients, _sobel, face_boundary, find_edges,
-                     find_pairs, match_band, refine_edges)
+from .robust import (CHUNK_REACH_PX, BandMatch, Pair, PartnerPairs, RobustParams, _gradients, _sobel,
+                     face_boundary, find_edges, find_pairs, match_band, refine_edges)
 
 __all__ = [
     "MemberEstimate",
@@ -354,6 +354,11 @@ def _locate_paper(gl, gr, geom, horizontal, expected_width_m, timings, params: P
 #: room below for edges measured outside the face (a bend's outline).
 BAND_PRIOR = (0.8, 1.6)
 
+#: The face's own match (and the edges' fallback) searches this far either side of the band's coarse
+#: disparity, px: the face lies within the band, the coarse match's whole pixels and its edges' bias
+#: (0.3-1 px) apart.
+FACE_SEARCH_PX = 6.0
+
 
 def _measurable_width_px(geom: _Geometry, widths: tuple[float, ...]) -> float:
     """Widest band (px) whose disparity prior reaches into the stereo range.
@@ -488,7 +493,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             fl2, fr2, gxr2, gyr2 = _face_images()
             return match_band(fl2, fr2, gxr2, gyr2, rp.centre_p, rp.centre_d, rp.overlap,
                               0.5 * rp.width_px - params.edge_margin_px, prm,
-                              (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), 0.0,
+                              (bm.coarse_disparity - FACE_SEARCH_PX, bm.coarse_disparity + FACE_SEARCH_PX), 0.0,
                               head_radius_px=0.5 * params.screw_head_diameter_m * bm.coarse_disparity / geom.B,
                               give_up=stop)
 
@@ -498,7 +503,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             # the halo mask would take the edges themselves here.
             gxr, gyr = _right_grads()
             return match_band(fl, fr, gxr, gyr, rp.centre_p, rp.centre_d, rp.overlap, half, prm_edges,
-                              (bm.coarse_disparity - 6.0, bm.coarse_disparity + 6.0), excl, give_up=stop)
+                              (bm.coarse_disparity - FACE_SEARCH_PX, bm.coarse_disparity + FACE_SEARCH_PX), excl, give_up=stop)
 
         bi = face_match(give_up) if face else None
         be = None
@@ -699,6 +704,15 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         # whose stereo cannot reach that near is not measured.
         z_need = max(c["q"][2] for c in verified) - params.above_margin_m
         for args in deferred:
+            # Not even matched where the band's coarse disparity plus what the
+            # face match adds to it (its search range, a chunk's own search
+            # and reach; the sections' line not extrapolated past its range)
+            # keeps the whole band above z_need: slab stripes 0.4 m above the
+            # member (Table 1, seed 3, B 9: four of them, 4 ms).
+            rp_, bm_ = args[0], args[1]
+            d_top = np.ceil(bm_.coarse_disparity + FACE_SEARCH_PX) + params.chunk_search_px + CHUNK_REACH_PX
+            if _above_at(geom, z_need, rp_.centre_segment()[None], np.array([d_top])):
+                continue
             got = _surface(*args, z_above=z_need)
             if not isinstance(got, str):
                 surfaces_z.append(float(got[0][2]))

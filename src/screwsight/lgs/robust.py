@@ -1259,6 +1259,9 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
     return z
 
 
+#: A chunk's subpixel disparity is accepted within this much of its integer start, px (:func:`match_band`).
+CHUNK_REACH_PX = 1.5
+
 #: ``match_band``'s early stop (``below``) searches in two batches only where the first pass samples this many
 #: points or more (a band 500 px long and about 10 px wide over a 60-disparity prior); under that, the overhead of a
 #: second batch (about 0.2 ms) costs more than the sections it can save.
@@ -1465,7 +1468,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     # and its subpixel one kept within reach_px of that start.
     dk = np.arange(-params.chunk_search_px, params.chunk_search_px + 1e-9, 1.0)
     pred = np.round(icpt + slope * (starts + 0.5 * clen))
-    reach_px = 1.5
+    reach_px = CHUNK_REACH_PX
     ends = centre_p + np.stack([starts, starts + clen], axis=1)[:, :, None] * centre_d
     given_up = BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), coarse, coarse_z,
                          extras={"sigma": np.zeros(0), "aperture": np.zeros(0), "given_up": True})

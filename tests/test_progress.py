@@ -43,3 +43,13 @@ def test_an_estimated_total_ends_where_the_count_ended():
     b2 = ProgressBar("simulate: frames", 1, stream=late)
     b2.update(3, total=6)  # the total given where the caller learns it
     assert late.getvalue().startswith("simulate: frames: 3/6")
+
+
+def test_a_library_progress_callback_takes_done_and_total():
+    log = io.StringIO()
+    track = ProgressBar("importing stereo pairs", 1, stream=log).track  # the total is learnt from the calls
+    for k in range(1, 9):
+        track(k, 8)
+    assert [ln.split(" (")[0] for ln in log.getvalue().splitlines()] == [
+        "importing stereo pairs: 1/8", "importing stereo pairs: 2/8", "importing stereo pairs: 4/8",
+        "importing stereo pairs: 6/8", "importing stereo pairs: 8/8"]

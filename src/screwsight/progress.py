@@ -62,6 +62,10 @@ class ProgressBar:
         self.stream.flush()
         self._ended = last
 
+    def track(self, done: int, total: int) -> None:
+        """:meth:`update` as a ``progress(done, total)`` callback (the library's long calls take one)."""
+        self.update(done, total=total)
+
     def step(self, k: int = 1, note: str = "") -> None:
         """``k`` more steps done."""
         self.update(self.done + k, note)

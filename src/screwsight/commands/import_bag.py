@@ -19,12 +19,7 @@ def progress_printer(verb: str):
     """A ``progress(done, total)`` callback: the shared progress bar of ``verb`` stereo pairs."""
     from ..progress import ProgressBar
 
-    bar = ProgressBar(f"{verb} stereo pairs", 1)
-
-    def show(done: int, total: int) -> None:
-        bar.update(done, total=total)
-
-    return show
+    return ProgressBar(f"{verb} stereo pairs", 1).track
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

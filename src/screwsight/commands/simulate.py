@@ -97,13 +97,9 @@ def run(args: argparse.Namespace) -> int:
 
     from ..progress import ProgressBar
 
-    bar = ProgressBar("simulate: frames", len(poses))
-
-    def progress(done: int, total: int) -> None:
-        bar.update(done, total=total)
-
     out = simulate_recording(args.out, scene, args.lighting, poses, roles, shadows=not args.no_shadows,
-                             overwrite=args.overwrite, joints=joints, progress=progress)
+                             overwrite=args.overwrite, joints=joints,
+                             progress=ProgressBar("simulate: frames", len(poses)).track)
     print(f"{out}: {len(poses)} frames, scene {args.scene}, lighting {args.lighting}, "
           f"{len(scene.ground_truth.screws)} screws in the ground truth")
     return 0

@@ -644,3 +644,31 @@ def test_face_boundary_moves_an_edge_onto_a_thin_line_and_leaves_a_step():
     wide = np.where(v < 84, 160.0, np.where(v < 93, 95.0, np.where(v < 104, 150.0, 90.0)))
     f, gx, gy = _gradients(cv2.GaussianBlur(wide, (0, 0), 0.7).astype(np.float32), 1.0)
     assert face_boundary(refine_edge(up, gx, gy, p), np.array([0.0, -1.0]), gx, gy, p).p[1] > 92.0
+
+
+def test_a_wide_band_is_searched_at_a_fixed_count_of_offsets_across(monkeypatch):
+    """A band 80 px wide (a pair of edges far apart, or a member very near) is
+    sampled at ``COARSE_ACROSS_SAMPLES`` offsets across it, not every 0.5 px
+    (161): a quarter of the samples, the same disparity on a textured plane."""
+    import screwsight.lgs.robust as rb
+
+    H, W, d0 = 240, 320, 20.3
+    left, right = _textured_pair(H, W, d0)
+    p = RobustParams()
+    cp, cd = np.array([170.0, 120.0]), np.array([np.cos(0.4), np.sin(0.4)])
+    sizes = []
+    sample_image = rb.sample_image
+
+    def counting(img, pts):
+        out = sample_image(img, pts)
+        sizes.append(out.size)
+        return out
+
+    monkeypatch.setattr(rb, "sample_image", counting)
+    bm = rb.match_band(left, right, None, None, cp, cd, (-60.0, 60.0), 40.0, p, (12.0, 31.0), coarse_only=True)
+    assert bm.coarse_disparity == 20.0 and bm.coarse_zncc > 0.95
+    along = len(np.arange(-60.0, 60.0 + 1e-9, p.coarse_along_px))  # one section of 120 px
+    assert sizes[0] == along * rb.COARSE_ACROSS_SAMPLES  # the left band's samples
+    sizes.clear()
+    narrow = rb.match_band(left, right, None, None, cp, cd, (-60.0, 60.0), 6.0, p, (12.0, 31.0), coarse_only=True)
+    assert narrow.coarse_disparity == 20.0 and sizes[0] == along * 25  # every 0.5 px across 12 px

@@ -1262,6 +1262,12 @@ def _zncc_batch(L: np.ndarray, R: np.ndarray, template: tuple | None = None) -> 
 #: A chunk's subpixel disparity is accepted within this much of its integer start, px (:func:`match_band`).
 CHUNK_REACH_PX = 1.5
 
+#: The coarse band search samples a band at most this many offsets across it (every 0.5 px up to 16 px
+#: wide, evenly spread on a wider band): what is seen nearer is wider in px and its texture coarser in px
+#: alike, so a fixed count across keeps the same detail (:func:`match_band`). A band 30-110 px wide
+#: (pairs that are no member at 1 m) took 60-220 columns and 1-3 ms a search.
+COARSE_ACROSS_SAMPLES = 33
+
 #: ``match_band``'s early stop (``below``) searches in two batches only where the first pass samples this many
 #: points or more (a band 500 px long and about 10 px wide over a 60-disparity prior); under that, the overhead of a
 #: second batch (about 0.2 ms) costs more than the sections it can save.
@@ -1278,8 +1284,10 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
                below: float | None = None) -> BandMatch:
     """Disparity along a band of the rectified pair.
 
-    1. Coarse: ZNCC of the whole band (every 4th px along it) against the
-       right image shifted by each integer disparity of ``d_range``.
+    1. Coarse: ZNCC of the whole band (every 4th px along it, every 0.5 px
+       across it or ``COARSE_ACROSS_SAMPLES`` offsets on a wider band)
+       against the right image shifted by each integer disparity of
+       ``d_range``.
     2. Fine, per chunk of ``params.chunk_px`` along the band: Gauss-Newton on
        ``L(x) = a R(x - d) + b`` (gain and offset absorb the view-dependent
        shine of the metal), three steps from the coarse disparity. The
@@ -1355,6 +1363,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     empty = BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), float("nan"), float("nan"),
                       extras={"sigma": np.zeros(0), "aperture": np.zeros(0)})
     r = np.arange(-half_width_px, half_width_px + 1e-9, 0.5)
+    rc = r if len(r) <= COARSE_ACROSS_SAMPLES else np.linspace(-half_width_px, half_width_px, COARSE_ACROSS_SAMPLES)
     # Coarse: sections of ``section_px`` (the disparity changes along a member
     # seen obliquely), each against every integer disparity of the range;
     # the band's score is the median of the sections' peaks.
@@ -1380,7 +1389,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
             # disparity at its ends gives the same sample and leaves the
             # first best first).
             SC = np.stack(sub)
-            Pc = tuple(c.reshape(len(idx), -1) for c in _band_points(centre_p, centre_d, cn, SC, r))
+            Pc = tuple(c.reshape(len(idx), -1) for c in _band_points(centre_p, centre_d, cn, SC, rc))
             Lc = sample_image(left, Pc)
             tmpl = _zncc_template(Lc)
             Pc1 = (Pc[0][:, None], Pc[1][:, None])
@@ -1397,7 +1406,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
             return np.where(hit, ds2[rows, k2], np.nan), np.where(hit, z2[rows, k2], np.nan)
         out_d, out_z = [], []
         for sc in sub:
-            Pc = tuple(c.reshape(1, -1) for c in _band_points(centre_p, centre_d, cn, sc, r))
+            Pc = tuple(c.reshape(1, -1) for c in _band_points(centre_p, centre_d, cn, sc, rc))
             Lc = sample_image(left, Pc)[0]
             z = _zncc_rows(Lc, sample_image(right, _shifted(Pc, ds1[:, None])))
             dsk = ds1
@@ -1428,7 +1437,7 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
     # With ``below``: first the fewest sections that can decide the median
     # (a strict majority), the rest only where they do not; a search too
     # small for the second batch's overhead to pay is one batch.
-    small = nsec * len(ds1) * len(r) * len(secs[0]) < EARLY_STOP_MIN_SAMPLES
+    small = nsec * len(ds1) * len(rc) * len(secs[0]) < EARLY_STOP_MIN_SAMPLES
     first = list(range(nsec)) if below is None or small else list(range(nsec // 2 + 1))
     sec_d, sec_z = sections(first)
     if len(first) < nsec:

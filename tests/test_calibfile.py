@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from rigs import bumblebee2_rig
@@ -194,6 +194,8 @@ def test_yaml_round_trip_property(tmp_path: Path, w, h, f, skew, c, D, rvec, Pta
     D=st.lists(st.floats(-0.02, 0.02), min_size=5, max_size=5), rvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
     name=_names,
 )
+@example(w=16, ratio=1.0, fov=67.0, aspect=0.9375, skew=1.0, c=(0.625, 0.375), D=[0.0, 0.0, 0.0, 0.0, -0.015625],
+         rvec=(0.0, 0.0, 0.0), name="")  # a draw past the fold (found by Hypothesis): skipped, not a failure
 def test_yaml_round_trip_property_of_plausible_cameras(tmp_path: Path, w, ratio, fov, aspect, skew, c, D, rvec,
                                                         name) -> None:
     h = max(8, int(w * ratio))
@@ -201,6 +203,12 @@ def test_yaml_round_trip_property_of_plausible_cameras(tmp_path: Path, w, ratio,
     K = np.array([[f, skew, c[0] * (w - 1)], [0.0, f * aspect, c[1] * (h - 1)], [0.0, 0.0, 1.0]])
     R, _ = cv2.Rodrigues(np.array(rvec))
     cam = PinholeCamera(w, h, K, np.array(D), R=R, P=np.hstack([K, np.zeros((3, 1))]), name=name)
+    # Not every draw is a lens: where the model folds back before a corner
+    # (a negative k3 on a wide, off-centre view: w=16, fov 67 deg, aspect
+    # 0.94, c=(0.63, 0.38), k3=-0.0156 puts a corner at r_d 1.245, past the
+    # fold's 1.239) the file is refused on reading (the fold test below).
+    corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
+    assume(np.all(np.isfinite(cam.undistort(corners))))
     path = write_camera_info(tmp_path / "cam.yaml", cam)
     assert read_camera_info(path) == cam
 

@@ -184,8 +184,9 @@ def test_find_pairs_takes_faces_not_unrelated_edges():
 
 
 def test_find_edges_near_keeps_exactly_the_edges_near_the_centre():
-    """``near`` drops the seeds whose line misses the circle; the edges it
-    keeps are those of the full search (same seeds, same refinement)."""
+    """``near`` drops the seeds whose line misses the circle; with fewer
+    distinct lines than ``max_seeds`` the edges it keeps are those of the
+    full search (same seeds, same refinement)."""
     import cv2
 
     from screwsight.lgs.robust import RobustParams, find_edges
@@ -335,3 +336,31 @@ def test_a_fitted_line_that_is_no_member_is_refused():
     assert "vertical" in _not_a_member(MemberEstimate(level.point, steep, 0.025))
     tilted = np.array([np.sin(np.radians(11.0)), 0.0, np.cos(np.radians(11.0))])  # 11 deg: a steep but real member
     assert _not_a_member(MemberEstimate(level.point, tilted, 0.025)) is None
+
+
+def test_find_edges_near_gives_its_seeds_to_the_lines_near_the_centre():
+    """The ``max_seeds`` strongest Hough lines are taken among those that pass near the centre: 68 long
+    stripe edges across the top and the bottom of the view (640 votes each) no longer take every seed
+    from a member's two edges at the centre (250 px long, 250 votes; Table 1 seed 2, C 9: the member's
+    edges were the 35th-38th Hough lines, a case-C view of carrying channels and a duct)."""
+    import cv2
+
+    from screwsight.lgs.robust import RobustParams, find_edges
+
+    rng = np.random.default_rng(4)
+    img = (60.0 + rng.normal(0.0, 2.0, (480, 640))).astype(np.float32)
+    for top in list(range(0, 136, 8)) + list(range(344, 476, 8)):
+        img[top:top + 4, :] = 150.0  # 4 px stripes, 4 px apart: two edges each, far from the centre
+    c = np.array([319.5, 239.5])
+    d = np.array([np.cos(0.52), np.sin(0.52)])
+    n = np.array([-d[1], d[0]])
+    quad = np.array([c - 125 * d - 6 * n, c + 125 * d - 6 * n, c + 125 * d + 6 * n, c - 125 * d + 6 * n])
+    cv2.fillPoly(img, [np.round(quad).astype(np.int32)], 130.0)
+    gl = np.clip(cv2.GaussianBlur(img, (0, 0), 1.0), 0, 255).astype(np.uint8)
+    prm = RobustParams()
+    full = find_edges(gl, prm)
+    assert len(full) >= prm.max_seeds - 5  # the stripes' edges (refined, duplicates dropped)
+    on_member = lambda e: abs(abs(e.offset(c[None])[0]) - 6.0) < 1.5 and abs(e.d @ d) > 0.999  # noqa: E731
+    assert not any(on_member(e) for e in full)  # the whole image's strongest lines are the stripes'
+    near = find_edges(gl, prm, near=(c, 100.0))
+    assert sum(on_member(e) for e in near) == 2

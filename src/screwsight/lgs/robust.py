@@ -90,7 +90,9 @@ class RobustParams:
         more near-duplicate seeds fill the ``max_seeds``.)
     max_seeds : int
         Strongest distinct Hough lines refined: 30 (the view holds about
-        five members, two edges each, plus channels, pipes, boards).
+        five members, two edges each, plus channels, pipes, boards); in the
+        locator, the strongest of the lines that pass near the image centre
+        (:func:`find_edges`' ``near``).
     max_hough_lines : int
         Strongest Hough lines (by votes) considered for the seeds: 400 (a
         textured slab under bright lamps gives thousands; the suppression
@@ -491,11 +493,16 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
     grads : tuple, optional
         ``(smoothed, gx, gy)`` float32 images already computed.
     near : (ndarray (2,), float), optional
-        ``(centre_px, radius_px)``: refine only the seeds whose line passes
-        within ``radius_px`` of ``centre_px`` (after the suppression, so the
-        seeds near it are the same as without). The locator's member
-        crosses near the image centre; edges further away cannot be its
-        edges nor lie between them.
+        ``(centre_px, radius_px)``: only the Hough lines that pass within
+        ``radius_px`` of ``centre_px`` are seeds (before the suppression and
+        the ``max_seeds`` strongest). The locator's member crosses near the
+        image centre; lines further away cannot be its edges nor lie between
+        them, and they no longer take its seeds: in Table 1, seed 2, case C
+        run 9 (carrying channels' stripes and a duct in view) the member's
+        edges were the 35th-38th Hough lines before the suppression
+        (27th-30th of those near the centre) and not among the seeds; it is
+        found now. Where fewer than ``max_seeds`` distinct lines are kept
+        either way the edges near the centre are those of the full search.
 
     Returns
     -------
@@ -511,6 +518,13 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
     if raw is None:
         return []
     lines = raw.reshape(-1, 2).astype(float)[: params.max_hough_lines]
+    # Lines that miss the circle near the centre can be no edge of its
+    # member: they take none of the max_seeds (nor suppress a line in it).
+    if near is not None:
+        (cu, cv), rad = near
+        lines = lines[np.abs(lines[:, 0] - (cu * np.cos(lines[:, 1]) + cv * np.sin(lines[:, 1]))) <= rad]
+        if not len(lines):
+            return []
     # Non-maximum suppression: OpenCV sorts by votes; drop a line within
     # 1.5 px and 1 deg of a stronger one (the accumulator's spread).
     # Greedy, strongest first, in blocks of lines: which lines of a block
@@ -543,9 +557,6 @@ def find_edges(gray: np.ndarray, params: RobustParams = RobustParams(), grads=No
                 break
             sup |= within[j] & (np.arange(len(idx)) > j)
     kept: list[np.ndarray] = [lines[i].copy() for i in kept_i]
-    if near is not None and kept:
-        (cu, cv), rad = near
-        kept = [k for k in kept if abs(k[0] - (cu * np.cos(k[1]) + cv * np.sin(k[1]))) <= rad]
     L = float(np.hypot(W, H))
     cand = []
     for rho, th in kept:

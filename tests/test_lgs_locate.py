@@ -364,3 +364,39 @@ def test_find_edges_near_gives_its_seeds_to_the_lines_near_the_centre():
     assert not any(on_member(e) for e in full)  # the whole image's strongest lines are the stripes'
     near = find_edges(gl, prm, near=(c, 100.0))
     assert sum(on_member(e) for e in near) == 2
+
+
+@pytest.mark.slow
+def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monkeypatch):
+    """The range sweep's scene 808 at 0.5 m (lighting C, ``/tmp/s8/range.py``'s
+    view k = 8): the target joist's far edge is no Hough seed and, in the
+    partner search, the two nearest seeds on its side are the rolled strips'
+    shading inside its face (4 and 10 px from the near edge, the far edge at 24
+    px: at 0.45 m a 4 mm strip is 4 px), so no pair of it is formed. A band on
+    the slab 0.35 m above it, 25.9 px wide (46 mm at 0.82 m, a "double joist"),
+    13 px from the centre, was verified and returned. The strips beside the
+    edges near the centre are surfaces now: the joist's face beside its near
+    edge matches at 120-121 px (ZNCC 0.97), 0.33 m below the band, which the
+    lowest-surface rule then refuses."""
+    import screwsight.lgs.locate as loc
+    from screwsight.sim.poses import teach_pose
+    from screwsight.sim.scene import generate_scene
+    from screwsight.sim.world import World
+
+    scene = generate_scene(808)
+    T, mid = teach_pose(scene, np.random.default_rng([8, 50]), distance_m=0.5)
+    world = World(scene, lighting="C", noise_seed=8)
+    try:
+        cap = world.capture(T)
+        rig = world.rig
+    finally:
+        world.close()
+    res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
+    assert res.status == "not_found", (res.member, res.reason)
+    assert "above a surface measured near the image centre" in res.reason, res.reason
+    gap = float(res.reason.split("candidates are ")[1].split(" m")[0])
+    assert 0.3 <= gap <= 0.4
+    # Without the strips: the band on the slab, 0.35 m above the joist's face.
+    monkeypatch.setattr(loc, "_strip_heights", lambda *a, **kw: [])
+    old = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
+    assert old.ok and old.member.point[2] - scene.ground_truth.member(mid).start[2] > 0.3

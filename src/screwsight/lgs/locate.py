@@ -359,6 +359,17 @@ BAND_PRIOR = (0.8, 1.6)
 #: (0.3-1 px) apart.
 FACE_SEARCH_PX = 6.0
 
+# Half the length (px) of the strips beside the edges near the centre that
+# _strip_heights matches, around the point nearest the centre: three of the
+# coarse search's 100 px sections (a median of three), where the member
+# crosses.
+STRIP_HALF_PX = 150.0
+# How far (px) each section's disparity may be from the strip's: a surface
+# seen 10 deg obliquely at 1 m changes by under 1 px per 100 px section, and
+# the coarse search's peaks are whole px (the range view's joist face beside
+# its edge: 120, 121, 123 px).
+STRIP_AGREE_PX = 3.0
+
 
 def _measurable_width_px(geom: _Geometry, widths: tuple[float, ...]) -> float:
     """Widest band (px) whose disparity prior reaches into the stereo range.
@@ -566,6 +577,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
 
     best_dist = np.inf
     tried = [0, 0, 0]
+    measured_edges: set[int] = set()  # the Hough edges of the pairs tried (their sides were matched)
 
     def _queue() -> Iterator[tuple[int, Pair]]:
         """(tier, pair) to try, in order, ring by ring of where the operator aims (the centre lines within
@@ -614,6 +626,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if tier == 1 and verified:
             continue  # a clean pair was verified: no need for the rest
         tried[tier] += 1
+        measured_edges.update((id(rp.a), id(rp.b)))
         # Second, full-density refinement of the two edges over the pair's overlap.
         a, b = refine_edges([rp.a, rp.b], gxl, gyl, params, [_overlap_on(rp.a, rp), _overlap_on(rp.b, rp)])
         if a is None or b is None:
@@ -716,6 +729,12 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             got = _surface(*args, z_above=z_need)
             if not isinstance(got, str):
                 surfaces_z.append(float(got[0][2]))
+        # The surfaces beside the edges near the centre, measured whether or
+        # not any of their pairs was tried: the member may be an edge whose
+        # partner the searches missed, nearer the camera than a verified
+        # band on the slab (docs/lgs.md, "the lowest surface").
+        surfaces_z.extend(_strip_heights(geom, fl, fr, [e for e in edges if id(e) not in measured_edges], centre,
+                                         aim_px, z_need, prm, params))
     timings["stereo"] = (time.perf_counter() - t) * 1e3
     if not verified:
         why = "; ".join(sorted({r if isinstance(r, str) else r() for r in rejected})) or "no candidate near the centre"
@@ -787,6 +806,47 @@ def _above_at(geom: _Geometry, z_m: float, ends: np.ndarray, d_px: np.ndarray) -
     if not np.all(np.isfinite(z)):
         return False
     return bool(np.all(z > geom.c[2]) and z.min() > z_m + 1e-6)
+
+
+def _strip_heights(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: list, centre: np.ndarray,
+                   aim_px: float, z_below: float, prm: RobustParams, params: RobustParams) -> list[float]:
+    """Heights (base z, m) of the strips beside the edges near the centre that lie below ``z_below``.
+
+    Each edge whose line passes within ``aim_px`` of ``centre`` has a strip on
+    either side (``width_px_range[0]`` wide, beyond the blurred edge's 1.5 px),
+    coarse-matched against the right image over the whole stereo range. A strip
+    whose best match (ZNCC ``min_band_zncc`` or more) puts it, one disparity px
+    farther than matched (the coarse search's whole px), wholly below
+    ``z_below`` is a surface there, at that bound's height. A member whose pair
+    was not formed (its far edge neither a Hough seed nor among the partner
+    search's nearest seeds) still shows its face beside its edge, so a band on
+    the slab is not returned above it.
+    """
+    hs = 0.5 * params.width_px_range[0]
+    out: list[float] = []
+    for e in edges:
+        if abs((centre - e.p) @ e.n) > aim_px:
+            continue
+        s_c = float((centre - e.p) @ e.d)
+        span = (max(e.s0, s_c - STRIP_HALF_PX), min(e.s1, s_c + STRIP_HALF_PX))
+        if span[1] - span[0] < 1.5 * params.section_px:
+            continue  # fewer than two sections: no agreement to test (a 100 px strip at ZNCC 0.72-0.80 is chance)
+        ends = np.array([e.p + span[0] * e.d, e.p + span[1] * e.d])
+        for sgn in (1.0, -1.0):
+            bm = match_band(fl, fr, None, None, e.p + sgn * (1.5 + hs) * e.n, e.d, span, hs, prm,
+                            (prm.min_disparity_px, prm.max_disparity_px), 0.0, coarse_only=True,
+                            below=params.min_band_zncc)
+            sec_d, sec_z = bm.extras.get("sections", (np.zeros(0), np.zeros(0)))
+            # A surface, not a chance match: every section matches, at one
+            # disparity (a chance match of so narrow a strip picks a peak per
+            # section: 215 and 59 px, median 137).
+            if not (bm.coarse_zncc >= params.min_band_zncc and len(sec_z) >= 2 and np.all(sec_z >= params.min_band_zncc)
+                    and np.all(np.abs(sec_d - bm.coarse_disparity) <= STRIP_AGREE_PX)):
+                continue
+            z = geom.points(ends + sgn * (1.5 + hs) * e.n, np.full(2, bm.coarse_disparity - 1.0))[:, 2]
+            if np.all(np.isfinite(z)) and np.all(z > geom.c[2]) and z.max() < z_below:
+                out.append(float(z.max()))
+    return out
 
 
 def _overlap_on(e, pr) -> tuple[float, float]:

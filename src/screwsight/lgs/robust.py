@@ -1443,7 +1443,8 @@ def match_band(left: np.ndarray, right: np.ndarray, right_gx: np.ndarray, right_
         good_sec = fin & (sec_z >= params.min_band_zncc)
         return BandMatch(np.zeros((0, 2)), np.zeros(0), np.zeros(0),
                          float(_median(sec_d[good_sec] if good_sec.any() else sec_d[np.isfinite(sec_d)])),
-                         float(_median(sec_z[fin])), extras={"sigma": np.zeros(0), "aperture": np.zeros(0)})
+                         float(_median(sec_z[fin])), extras={"sigma": np.zeros(0), "aperture": np.zeros(0),
+                                                             "sections": (sec_d, sec_z)})
 
     # With ``below``: first the fewest sections that can decide the median
     # (a strict majority), the rest only where they do not; a search too

@@ -400,3 +400,35 @@ def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monke
     monkeypatch.setattr(loc, "_strip_heights", lambda *a, **kw: [])
     old = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
     assert old.ok and old.member.point[2] - scene.ground_truth.member(mid).start[2] > 0.3
+
+
+@pytest.mark.slow
+def test_a_neighbour_found_where_the_target_was_missed_is_not_returned():
+    """The range sweep's scene 802 at 2.0 m (lighting C, ``/tmp/s8/range.py``'s
+    view k = 2): the target joist, 5.7 px wide there, gives no member-like
+    pair; its neighbour, 303 mm away, is 69 px from the centre (150 px at 1 m),
+    inside the 96 px of ``max_centre_frac``, and was returned. Its line passes
+    0.26 m from the optical axis, where the teach poses aim within 40 mm of the
+    member: beyond ``max_aim_offset_m`` (0.1 m), so ``not_found``."""
+    from screwsight.lgs.robust import RobustParams
+    from screwsight.sim.poses import teach_pose
+    from screwsight.sim.scene import generate_scene
+    from screwsight.sim.world import World
+
+    scene = generate_scene(802)
+    T, mid = teach_pose(scene, np.random.default_rng([2, 200]), distance_m=2.0)
+    world = World(scene, lighting="C", noise_seed=2)
+    try:
+        cap = world.capture(T)
+        rig = world.rig
+    finally:
+        world.close()
+    res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
+    assert res.status == "not_found", (res.member, res.reason)
+    assert "beside where the camera looks" in res.reason, res.reason
+    # Without the limit: the neighbour, about one joist spacing off the target.
+    old = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True,
+                        params=RobustParams(max_aim_offset_m=np.inf))
+    assert old.ok
+    e = member_errors(old.member, scene.ground_truth.member(mid), T, horizontal=True)
+    assert 0.28 < e["lateral_m"] < 0.33, e

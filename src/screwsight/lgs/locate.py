@@ -755,6 +755,19 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             f"the member-like candidates are {min(c['q'][2] for c in above) - lowest:.2f} m or more above a "
             f"surface measured near the image centre (a band on the slab or a channel, not the member)",
             "robust", horizontal, timings, lines=lines)
+    # Where the camera looks, in metres: the operator aims at the member (the
+    # teach poses within 40 mm of it), so a candidate whose line passes
+    # farther than max_aim_offset_m from the optical axis, at the depth it
+    # was measured at, is a neighbour of a member that was missed (the px
+    # gates of step 2 hold a 303 mm spacing off only near 1 m: at 2 m the
+    # neighbour is 69 px off).
+    off = [_off_axis_m(geom, c["q"], c["v"]) for c in verified]
+    beside = [o for o in off if o > params.max_aim_offset_m]
+    verified = [c for c, o in zip(verified, off) if o <= params.max_aim_offset_m]
+    if not verified:
+        return _not_found(
+            f"the member-like candidates are {min(beside):.2f} m or more beside where the camera looks (a "
+            f"neighbouring member; the one aimed at was not measured)", "robust", horizontal, timings, lines=lines)
     verified.sort(key=lambda c: c["dist"])
     best = verified[0]
     # One member measured through two pairs of edges: the pair with the
@@ -806,6 +819,17 @@ def _above_at(geom: _Geometry, z_m: float, ends: np.ndarray, d_px: np.ndarray) -
     if not np.all(np.isfinite(z)):
         return False
     return bool(np.all(z > geom.c[2]) and z.min() > z_m + 1e-6)
+
+
+def _off_axis_m(geom: _Geometry, q: np.ndarray, v: np.ndarray) -> float:
+    """Distance (m) between the 3D line (``q``, ``v``) and the optical axis of the left camera."""
+    axis = geom.T[:3, 2]
+    d = q - geom.c
+    n = np.cross(v, axis)
+    nn = float(np.linalg.norm(n))
+    if nn < 1e-9:  # the line along the axis: its distance from it
+        return float(np.linalg.norm(d - (d @ axis) * axis))
+    return float(abs(d @ n) / nn)
 
 
 def _strip_heights(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: list, centre: np.ndarray,

@@ -224,6 +224,14 @@ class RobustParams:
         image centre: the operator aims at it (the teach poses put it within
         40 mm, 20 px at 1 m), and the next joist, 303 mm away, is 150 px off.
         A neighbour is never reported in place of a target we failed to measure.
+    max_aim_offset_m : float
+        The member's 3D line must pass within 0.1 m of the left camera's
+        optical axis: the teach poses aim within 40 mm of it, and 0.1 m is
+        the 48 px of ``aim_centre_frac`` at 1 m (48 px x 1 m / 456 px). In
+        pixels a neighbour 303 mm away is 150 px off at 1 m but 99 px at
+        1.4 m and 69 px at 2 m, inside ``max_centre_frac``: where the target
+        was missed there, the neighbour was returned (the range sweep,
+        scenes 800-811: 1.4 m k = 9, 2.0 m k = 2, 9, 11, 301-305 mm off).
     max_candidates : int
         Pairs nearest the image centre that are measured in stereo: 6.
     above_margin_m : float
@@ -358,6 +366,7 @@ class RobustParams:
     screw_head_diameter_m: float = 0.0085
     min_relief_px: float = 1.5
     valley_px: float = 3.0
+    max_aim_offset_m: float = 0.1
 
 
 @dataclass

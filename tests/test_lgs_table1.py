@@ -112,6 +112,9 @@ def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
         return match_band(*a, **kw)
 
     monkeypatch.setattr(loc, "match_band", counting)
+    # The candidates' band searches, not the strips matched once a member is
+    # verified (``_strip_heights``: a stage of its own, after the tries).
+    monkeypatch.setattr(loc, "_strip_heights", lambda *a, **kw: [])
     res = locate_member(left, right, rig, T, method="robust", horizontal=True)
     n_near = len(calls)
     calls.clear()

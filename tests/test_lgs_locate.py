@@ -366,6 +366,22 @@ def test_find_edges_near_gives_its_seeds_to_the_lines_near_the_centre():
     assert sum(on_member(e) for e in near) == 2
 
 
+def _range_view(base: int, k: int, distance_m: float):
+    """View ``k`` of the range sweep (``/tmp/s8/range.py``): scene ``base + k``, its teach pose at
+    ``distance_m``, lighting A/B/C by ``k``; ``(scene, member id, capture, rig, T_base_camera)``."""
+    from screwsight.sim.poses import teach_pose
+    from screwsight.sim.scene import generate_scene
+    from screwsight.sim.world import World
+
+    scene = generate_scene(base + k)
+    T, mid = teach_pose(scene, np.random.default_rng([k, int(distance_m * 100)]), distance_m=distance_m)
+    world = World(scene, lighting="ABC"[k % 3], noise_seed=k)
+    try:
+        return scene, mid, world.capture(T), world.rig, T
+    finally:
+        world.close()
+
+
 @pytest.mark.slow
 def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monkeypatch):
     """The range sweep's scene 808 at 0.5 m (lighting C, ``/tmp/s8/range.py``'s
@@ -379,18 +395,8 @@ def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monke
     edge matches at 120-121 px (ZNCC 0.97), 0.33 m below the band, which the
     lowest-surface rule then refuses."""
     import screwsight.lgs.locate as loc
-    from screwsight.sim.poses import teach_pose
-    from screwsight.sim.scene import generate_scene
-    from screwsight.sim.world import World
 
-    scene = generate_scene(808)
-    T, mid = teach_pose(scene, np.random.default_rng([8, 50]), distance_m=0.5)
-    world = World(scene, lighting="C", noise_seed=8)
-    try:
-        cap = world.capture(T)
-        rig = world.rig
-    finally:
-        world.close()
+    scene, mid, cap, rig, T = _range_view(800, 8, 0.5)
     res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
     assert res.status == "not_found", (res.member, res.reason)
     assert "above a surface measured near the image centre" in res.reason, res.reason
@@ -411,18 +417,8 @@ def test_a_neighbour_found_where_the_target_was_missed_is_not_returned():
     0.26 m from the optical axis, where the teach poses aim within 40 mm of the
     member: beyond ``max_aim_offset_m`` (0.1 m), so ``not_found``."""
     from screwsight.lgs.robust import RobustParams
-    from screwsight.sim.poses import teach_pose
-    from screwsight.sim.scene import generate_scene
-    from screwsight.sim.world import World
 
-    scene = generate_scene(802)
-    T, mid = teach_pose(scene, np.random.default_rng([2, 200]), distance_m=2.0)
-    world = World(scene, lighting="C", noise_seed=2)
-    try:
-        cap = world.capture(T)
-        rig = world.rig
-    finally:
-        world.close()
+    scene, mid, cap, rig, T = _range_view(800, 2, 2.0)
     res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
     assert res.status == "not_found", (res.member, res.reason)
     assert "beside where the camera looks" in res.reason, res.reason

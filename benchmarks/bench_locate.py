@@ -17,10 +17,10 @@ the median of three locates per method and pair after a warm-up, the methods
 alternating, and reports the distribution: median, p90, max, how many runs
 exceed 50 ms, and the slowest runs by name (CPU time, one OpenCV thread).
 
-Figures (21 Dec 2026, the ring order, two runs, ``docs/lgs.md`` "Speed"): ours 24.2-26.6 ms CPU median over
-the six pairs, the slowest 33.2-34.5 ms (pair 3, where nothing is found), the paper's method 80.9-83.4 ms; over
-Table 1's seed-0 runs median 25-29, p90 39-45, max 64-98 ms (C 0 / B 4), 3-4 of 55 over 50 ms (min of N per
-run: B 4 53-58 ms, the only one over 50).
+Figures (21 Dec 2026, eighth session's final main, two runs, ``docs/lgs.md`` "Speed"): ours 25.2-26.7 ms CPU
+median over the six pairs (all six found), the slowest 36.5-39.8 ms, the paper's method 89.2-89.4 ms (0.28-0.30);
+over Table 1's seed-0 runs median 30-33, p90 49-64, max 72-96 ms (B 4), 5-8 of 55 over 50 ms (the strips and
+the aim check of step 5 cost about 6 % of a locate).
 """
 
 from __future__ import annotations

@@ -359,15 +359,15 @@ BAND_PRIOR = (0.8, 1.6)
 #: (0.3-1 px) apart.
 FACE_SEARCH_PX = 6.0
 
-# Half the length (px) of the strips beside the edges near the centre that
-# _strip_heights matches, around the point nearest the centre: three of the
-# coarse search's 100 px sections (a median of three), where the member
-# crosses.
+#: Half the length (px) of the strips beside the edges near the centre that
+#: :func:`_strip_heights` matches, around the point nearest the centre: three of the
+#: coarse search's 100 px sections (a median of three), where the member
+#: crosses.
 STRIP_HALF_PX = 150.0
-# How far (px) each section's disparity may be from the strip's: a surface
-# seen 10 deg obliquely at 1 m changes by under 1 px per 100 px section, and
-# the coarse search's peaks are whole px (the range view's joist face beside
-# its edge: 120, 121, 123 px).
+#: How far (px) each section's disparity may be from the strip's: a surface
+#: seen 10 deg obliquely at 1 m changes by under 1 px per 100 px section, and
+#: the coarse search's peaks are whole px (the range view's joist face beside
+#: its edge: 120, 121, 123 px).
 STRIP_AGREE_PX = 3.0
 
 
@@ -514,7 +514,8 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             # the halo mask would take the edges themselves here.
             gxr, gyr = _right_grads()
             return match_band(fl, fr, gxr, gyr, rp.centre_p, rp.centre_d, rp.overlap, half, prm_edges,
-                              (bm.coarse_disparity - FACE_SEARCH_PX, bm.coarse_disparity + FACE_SEARCH_PX), excl, give_up=stop)
+                              (bm.coarse_disparity - FACE_SEARCH_PX, bm.coarse_disparity + FACE_SEARCH_PX), excl,
+                              give_up=stop)
 
         bi = face_match(give_up) if face else None
         be = None

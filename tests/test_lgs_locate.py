@@ -367,24 +367,18 @@ def test_find_edges_near_gives_its_seeds_to_the_lines_near_the_centre():
 
 
 def _range_view(base: int, k: int, distance_m: float):
-    """View ``k`` of the range sweep (``/tmp/s8/range.py``): scene ``base + k``, its teach pose at
+    """View ``k`` of the range sweep (``tools/range_sweep.py``): scene ``base + k``, its teach pose at
     ``distance_m``, lighting A/B/C by ``k``; ``(scene, member id, capture, rig, T_base_camera)``."""
-    from screwsight.sim.poses import teach_pose
-    from screwsight.sim.scene import generate_scene
-    from screwsight.sim.world import World
+    from screwsight.evaluate.table1 import capture_teach
 
-    scene = generate_scene(base + k)
-    T, mid = teach_pose(scene, np.random.default_rng([k, int(distance_m * 100)]), distance_m=distance_m)
-    world = World(scene, lighting="ABC"[k % 3], noise_seed=k)
-    try:
-        return scene, mid, world.capture(T), world.rig, T
-    finally:
-        world.close()
+    scene, T, mid, cap, rig = capture_teach(base + k, np.random.default_rng([k, int(distance_m * 100)]), "ABC"[k % 3],
+                                            k, distance_m=distance_m)
+    return scene, mid, cap, rig, T
 
 
 @pytest.mark.slow
 def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monkeypatch):
-    """The range sweep's scene 808 at 0.5 m (lighting C, ``/tmp/s8/range.py``'s
+    """The range sweep's scene 808 at 0.5 m (lighting C, ``tools/range_sweep.py``'s
     view k = 8): the target joist's far edge is no Hough seed and, in the
     partner search, the two nearest seeds on its side are the rolled strips'
     shading inside its face (4 and 10 px from the near edge, the far edge at 24
@@ -410,7 +404,7 @@ def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monke
 
 @pytest.mark.slow
 def test_a_neighbour_found_where_the_target_was_missed_is_not_returned():
-    """The range sweep's scene 802 at 2.0 m (lighting C, ``/tmp/s8/range.py``'s
+    """The range sweep's scene 802 at 2.0 m (lighting C, ``tools/range_sweep.py``'s
     view k = 2): the target joist, 5.7 px wide there, gives no member-like
     pair; its neighbour, 303 mm away, is 69 px from the centre (150 px at 1 m),
     inside the 96 px of ``max_centre_frac``, and was returned. Its line passes

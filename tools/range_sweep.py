@@ -29,30 +29,21 @@ def main() -> None:
 
     import cv2
 
-    from screwsight.evaluate.table1 import classify
+    from screwsight.evaluate.table1 import capture_teach, classify, joist_spacing
     from screwsight.lgs import locate_member, member_errors
-    from screwsight.sim.poses import teach_pose
-    from screwsight.sim.scene import generate_scene
-    from screwsight.sim.world import World
 
     cv2.setNumThreads(1)
     out = []
     for dist in [float(d) for d in args.distances.split(",")]:
         for k in range(args.views):
-            scene = generate_scene(args.scene_base + k)
-            T, mid = teach_pose(scene, np.random.default_rng([k, int(dist * 100)]), distance_m=dist)
+            scene, T, mid, cap, rig = capture_teach(args.scene_base + k, np.random.default_rng([k, int(dist * 100)]),
+                                                    "ABC"[k % 3], k, distance_m=dist)
             member = scene.ground_truth.member(mid)
-            world = World(scene, lighting="ABC"[k % 3], noise_seed=k)
-            try:
-                cap, rig = world.capture(T), world.rig
-            finally:
-                world.close()
             r = locate_member(cap.left, cap.right, rig, T, horizontal=True)
             row = dict(dist=dist, k=k, status=r.status, reason=(r.reason or "")[:200])
             if r.ok:
                 e = member_errors(r.member, member, T, horizontal=True)
-                spacing = float(scene.params.get("joist_spacing_m", 0.303)) if isinstance(scene.params, dict) else 0.303
-                row.update(cls=classify(e, spacing), lat_mm=e["lateral_m"] * 1e3, h_mm=e["height_m"] * 1e3,
+                row.update(cls=classify(e, joist_spacing(scene)), lat_mm=e["lateral_m"] * 1e3, h_mm=e["height_m"] * 1e3,
                            ang=e["angle_deg"], w_mm=r.member.width_m * 1e3)
             out.append(row)
         rows = [o for o in out if o["dist"] == dist]

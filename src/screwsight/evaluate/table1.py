@@ -37,8 +37,8 @@ import numpy as np
 
 from ..sim.scene import CARRYING_DEPTH_M, JOIST_DEPTH_M
 
-__all__ = ["add_arguments", "run", "parse_cases", "CASES", "PAPER", "WRONG_MEMBER_DEG", "WRONG_HEIGHT_M", "capture_run", "classify",
-           "run_case", "summarise", "format_markdown"]
+__all__ = ["add_arguments", "run", "parse_cases", "CASES", "PAPER", "WRONG_MEMBER_DEG", "WRONG_HEIGHT_M", "capture_run",
+           "capture_teach", "classify", "joist_spacing", "run_case", "summarise", "format_markdown"]
 
 #: Case -> number of runs in the paper.
 CASES = {"A": 25, "B": 20, "C": 10}
@@ -84,8 +84,41 @@ def parse_cases(text: str) -> list[str]:
     return list(dict.fromkeys(letters))
 
 
+def joist_spacing(scene) -> float:
+    """The joist spacing (m) a generated scene was made with (303 mm where it does not say): what
+    :func:`classify` needs to tell the target from its neighbour."""
+    return float(scene.params.get("joist_spacing_m", 0.303)) if isinstance(scene.params, dict) else 0.303
+
+
+def capture_teach(scene_seed: int, rng: np.random.Generator, lighting: str, noise_seed: int,
+                  distance_m: float = 1.0):
+    """A fresh scene's teach view: ``generate_scene(scene_seed)``, its teach pose drawn from ``rng`` at
+    ``distance_m`` (:func:`screwsight.sim.poses.teach_pose`), one capture under ``lighting``.
+
+    Returns
+    -------
+    scene : Scene
+    T_base_camera : ndarray, shape (4, 4)
+    member_id : int
+        The target joist.
+    capture : Capture
+    rig : StereoRig
+    """
+    from ..sim.poses import teach_pose
+    from ..sim.scene import generate_scene
+    from ..sim.world import World
+
+    scene = generate_scene(scene_seed)
+    T, mid = teach_pose(scene, rng, distance_m=distance_m)
+    world = World(scene, lighting=lighting, noise_seed=noise_seed)
+    try:
+        return scene, T, mid, world.capture(T), world.rig
+    finally:
+        world.close()
+
+
 def capture_run(case: str, k: int, seed: int):
-    """The stereo pair of run ``k`` of ``case``: a fresh scene, a teach pose, one capture.
+    """The stereo pair of run ``k`` of ``case``: a fresh scene, a teach pose, one capture (:func:`capture_teach`).
 
     Returns
     -------
@@ -99,24 +132,11 @@ def capture_run(case: str, k: int, seed: int):
         The scene's joist spacing.
     scene_seed, member_id : int
     """
-    from ..sim.poses import teach_pose
-    from ..sim.scene import generate_scene
-    from ..sim.world import World
-
     ci = "ABC".index(case)
     scene_seed = 1000 * (seed + 1) + 100 * ci + k
-    scene = generate_scene(scene_seed)
-    rng = np.random.default_rng([seed, ci, k])
-    T, mid = teach_pose(scene, rng, distance_m=1.0)
+    scene, T, mid, cap, rig = capture_teach(scene_seed, np.random.default_rng([seed, ci, k]), case, seed)
     member = scene.ground_truth.member(mid)
-    world = World(scene, lighting=case, noise_seed=seed)
-    try:
-        cap = world.capture(T)
-        rig = world.rig
-    finally:
-        world.close()
-    spacing = float(scene.params.get("joist_spacing_m", 0.303)) if isinstance(scene.params, dict) else 0.303
-    return cap.left, cap.right, rig, T, member, spacing, scene_seed, mid
+    return cap.left, cap.right, rig, T, member, joist_spacing(scene), scene_seed, mid
 
 
 def classify(errors: dict[str, float], spacing_m: float) -> str:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..member import MemberEstimate, SteepMemberError
 from ..transforms import check_rigid, transform_points
+from .metrics import closest_point_to_ray
 from .paper import PaperParams, detect_paper, hough_to_points
 from .pose3d import canonical_direction, fit_line_pca, fit_line_robust, make_horizontal
 from .robust import (CHUNK_REACH_PX, BandMatch, Pair, PartnerPairs, RobustParams, _gradients, _sobel,
@@ -825,12 +826,8 @@ def _above_at(geom: _Geometry, z_m: float, ends: np.ndarray, d_px: np.ndarray) -
 def _off_axis_m(geom: _Geometry, q: np.ndarray, v: np.ndarray) -> float:
     """Distance (m) between the 3D line (``q``, ``v``) and the optical axis of the left camera."""
     axis = geom.T[:3, 2]
-    d = q - geom.c
-    n = np.cross(v, axis)
-    nn = float(np.linalg.norm(n))
-    if nn < 1e-9:  # the line along the axis: its distance from it
-        return float(np.linalg.norm(d - (d @ axis) * axis))
-    return float(abs(d @ n) / nn)
+    p = closest_point_to_ray(q, v, geom.c, axis) - geom.c
+    return float(np.linalg.norm(p - (p @ axis) * axis))
 
 
 def _strip_heights(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: list, centre: np.ndarray,
@@ -858,7 +855,8 @@ def _strip_heights(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: list,
             continue  # fewer than two sections: no agreement to test (a 100 px strip at ZNCC 0.72-0.80 is chance)
         ends = np.array([e.p + span[0] * e.d, e.p + span[1] * e.d])
         for sgn in (1.0, -1.0):
-            bm = match_band(fl, fr, None, None, e.p + sgn * (1.5 + hs) * e.n, e.d, span, hs, prm,
+            shift = sgn * (1.5 + hs) * e.n  # the strip's centre line from the edge's
+            bm = match_band(fl, fr, None, None, e.p + shift, e.d, span, hs, prm,
                             (prm.min_disparity_px, prm.max_disparity_px), 0.0, coarse_only=True,
                             below=params.min_band_zncc)
             sec_d, sec_z = bm.extras.get("sections", (np.zeros(0), np.zeros(0)))
@@ -868,7 +866,7 @@ def _strip_heights(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: list,
             if not (bm.coarse_zncc >= params.min_band_zncc and len(sec_z) >= 2 and np.all(sec_z >= params.min_band_zncc)
                     and np.all(np.abs(sec_d - bm.coarse_disparity) <= STRIP_AGREE_PX)):
                 continue
-            z = geom.points(ends + sgn * (1.5 + hs) * e.n, np.full(2, bm.coarse_disparity - 1.0))[:, 2]
+            z = geom.points(ends + shift, np.full(2, bm.coarse_disparity - 1.0))[:, 2]
             if np.all(np.isfinite(z)) and np.all(z > geom.c[2]) and z.max() < z_below:
                 out.append(float(z.max()))
     return out

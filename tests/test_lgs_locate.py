@@ -403,6 +403,31 @@ def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monke
 
 
 @pytest.mark.slow
+def test_a_band_straddling_the_members_edge_is_not_returned(monkeypatch):
+    """The range sweep's scene 804 at 0.35 m (lighting B, ``tools/range_sweep.py``'s
+    view k = 4): at 0.35 m the face's inner lines are resolved (here the screw
+    row's edge, 4.4 px inside the face), and one of them with a step on the slab
+    beyond the member's other edge, 33 px apart, made a "face" of 28.1 mm
+    that straddles that edge and matches at the face's depth (its strong edge
+    dominates the band). It was the pair nearest the centre: returned 10.0 mm
+    beside the member. The slab's step matches 71-72 px (ZNCC 0.98-0.99) where
+    the band matches 141-143 px: an edge 0.3 m behind the face is not its
+    edge. Now the member's own pair (28.1 px) is measured and returned."""
+    import screwsight.lgs.locate as loc
+
+    scene, mid, cap, rig, T = _range_view(800, 4, 0.35)
+    member = scene.ground_truth.member(mid)
+    res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    # Without the edges' own match: the band beside the member, 10 mm off.
+    monkeypatch.setattr(loc, "_edge_behind_m", lambda *a, **kw: None)
+    old = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
+    assert old.ok and member_errors(old.member, member, T, horizontal=True)["lateral_m"] > 0.008
+
+
+@pytest.mark.slow
 def test_a_neighbour_found_where_the_target_was_missed_is_not_returned():
     """The range sweep's scene 802 at 2.0 m (lighting C, ``tools/range_sweep.py``'s
     view k = 2): the target joist, 5.7 px wide there, gives no member-like

@@ -113,8 +113,11 @@ def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
 
     monkeypatch.setattr(loc, "match_band", counting)
     # The candidates' band searches, not the strips matched once a member is
-    # verified (``_strip_heights``: a stage of its own, after the tries).
+    # verified (``_strip_heights``: a stage of its own, after the tries) nor
+    # the strips inside the edges of a band that passed the relief test
+    # (``_edge_behind_m``: two per such band, whichever ring it is in).
     monkeypatch.setattr(loc, "_strip_heights", lambda *a, **kw: [])
+    monkeypatch.setattr(loc, "_edge_behind_m", lambda *a, **kw: None)
     res = locate_member(left, right, rig, T, method="robust", horizontal=True)
     n_near = len(calls)
     calls.clear()

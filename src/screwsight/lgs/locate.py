@@ -670,6 +670,16 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                             + (f" ({max(relief):.0f} px)" if relief else " (neither side matches)"))
             deferred.append((rp, bm, half, d_lo, excl))
             continue
+        # 3. Each edge is this face's: a face's edge (its bend, or its outline
+        # against what is behind it, which moves with the face) has the face's
+        # disparity. An edge on the slab or a channel behind, paired with a
+        # line inside a face (its rolled strips, resolved near the member),
+        # makes a band that straddles the face's true edge and matches at the
+        # face's depth: its line is half a face off (docs/lgs.md, step 5).
+        behind = _edge_behind_m(geom, fl, fr, (a, b), rp, bm, prm, params)
+        if behind is not None:
+            rejected.append(f"an edge of the band is {behind * 1e3:.0f} mm behind its face (not its edge)")
+            continue
         got = _surface(rp, bm, half, d_lo, excl)
         if isinstance(got, str):
             rejected.append(got)
@@ -870,6 +880,54 @@ def _strip_heights(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: list,
             if np.all(np.isfinite(z)) and np.all(z > geom.c[2]) and z.max() < z_below:
                 out.append(float(z.max()))
     return out
+
+
+def _edge_behind_m(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: tuple, rp, bm, prm: RobustParams,
+                   params: RobustParams) -> float | None:
+    """How far (m) behind the band's face one of its ``edges`` lies, or ``None`` where both are the face's.
+
+    The strip just inside each edge (``width_px_range[0]`` wide, the
+    narrowest pair, beyond the blurred edge's 1.5 px and not past the band's
+    centre line) is coarse-matched over the band's sections, from the
+    farthest disparity searched to just past the band's own (``bm``'s
+    sections). Inside a face's edge (its bend, or its outline against what is
+    behind, which moves with the face) that strip is the face; inside a line
+    on the slab or a channel it is the slab, up to the member's own edge. An
+    edge is behind the face where its strip matches (``min_band_zncc``) more
+    than ``above_margin_m`` farther than the band in the same section (and at
+    least ``STRIP_AGREE_PX``, the coarse peaks' spread) in more sections than
+    it matches at the face: the members' own parts reach 19 mm above their
+    face, the channels and the slab are farther. (A strip ON the edge took the
+    background's texture beyond a member's outline: Table 1, seed 1, C 5,
+    10 px farther in 4 of its 8 sections.)
+
+    Returns
+    -------
+    float or None
+        The median, over the sections where it matched farther, of how far
+        behind the face the edge's strip lies, m.
+    """
+    band_d = bm.extras.get("sections", (np.zeros(0), np.zeros(0)))[0]
+    if not len(band_d) or not np.all(np.isfinite(band_d)):
+        return None
+    Z = geom.f * geom.B / band_d  # the face's depth in each section, m (along the optical axis)
+    margin = np.maximum(STRIP_AGREE_PX, band_d - geom.f * geom.B / (Z + params.above_margin_m))
+    hs = 0.5 * params.width_px_range[0]
+    inward = min(1.5 + hs, 0.5 * rp.width_px)
+    for e in edges:
+        p_e = e.p + ((rp.centre_p - e.p) @ e.d) * e.d  # the edge's point across from the band's centre point
+        p_e = p_e + inward * (rp.centre_p - p_e) / max(1e-9, float(np.linalg.norm(rp.centre_p - p_e)))
+        em = match_band(fl, fr, None, None, p_e, rp.centre_d, rp.overlap, hs, prm,
+                        (prm.min_disparity_px, float(band_d.max()) + STRIP_AGREE_PX), 0.0, coarse_only=True)
+        sec_d, sec_z = em.extras.get("sections", (np.zeros(0), np.zeros(0)))
+        if len(sec_d) != len(band_d):
+            continue
+        matched = np.isfinite(sec_z) & (sec_z >= params.min_band_zncc)
+        far = matched & (sec_d < band_d - margin)
+        if far.sum() > (matched & ~far).sum():
+            dz = geom.f * geom.B / sec_d[far] - Z[far]
+            return float(np.median(dz))
+    return None
 
 
 def _overlap_on(e, pr) -> tuple[float, float]:

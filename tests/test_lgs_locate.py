@@ -376,6 +376,13 @@ def _range_view(base: int, k: int, distance_m: float):
     return scene, mid, cap, rig, T
 
 
+def _errors_on(cap, rig, T, member, **kw) -> dict | None:
+    """``member_errors`` of the robust, horizontal locate of a range view (``kw`` for ``locate_member``), or
+    None where it finds nothing."""
+    res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True, **kw)
+    return member_errors(res.member, member, T, horizontal=True) if res.ok else None
+
+
 @pytest.mark.slow
 def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monkeypatch):
     """The range sweep's scene 808 at 0.5 m (lighting C, ``tools/range_sweep.py``'s
@@ -417,14 +424,56 @@ def test_a_band_straddling_the_members_edge_is_not_returned(monkeypatch):
 
     scene, mid, cap, rig, T = _range_view(800, 4, 0.35)
     member = scene.ground_truth.member(mid)
-    res = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
-    assert res.ok, res.reason
-    e = member_errors(res.member, member, T, horizontal=True)
-    assert e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    e = _errors_on(cap, rig, T, member)
+    assert e is not None and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
     # Without the edges' own match: the band beside the member, 10 mm off.
     monkeypatch.setattr(loc, "_edge_behind_m", lambda *a, **kw: None)
-    old = locate_member(cap.left, cap.right, rig, T, method="robust", horizontal=True)
-    assert old.ok and member_errors(old.member, member, T, horizontal=True)["lateral_m"] > 0.008
+    old = _errors_on(cap, rig, T, member)
+    assert old is not None and old["lateral_m"] > 0.008, old
+
+
+@pytest.mark.slow
+def test_a_face_whose_inner_lines_are_resolved_is_paired():
+    """The range sweep's scene 801 at 0.35 m (lighting B): the face's outline
+    (contrast 17-20) holds three Hough lines of its inner structure (contrast
+    6-9: a rolled strip's boundary and the screw row's edge, 8-10 px inside),
+    so the "nothing between" test, one edge at most, refused the member's own
+    pair. Its other pairs measured 16.5-17.4 mm ("not a member's") and the
+    view was returned 20.1 mm off, then (edges behind the face refused)
+    ``not_found``. In a pair 25 px or wider only edges as strong as its weaker
+    edge count (``inner_lines_px``): the member's pair is measured and
+    returned."""
+    from screwsight.lgs.robust import RobustParams
+
+    scene, mid, cap, rig, T = _range_view(800, 1, 0.35)
+    member = scene.ground_truth.member(mid)
+    e = _errors_on(cap, rig, T, member)
+    assert e is not None and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    # Every edge between counted, as before: the member is not found.
+    assert _errors_on(cap, rig, T, member, params=RobustParams(inner_lines_px=np.inf)) is None
+
+
+@pytest.mark.slow
+def test_a_double_joist_is_not_returned_as_one_of_its_halves(monkeypatch):
+    """The range sweep's scene 908 at 0.7 m (lighting C): a double joist whose
+    face holds a line 2.7 px off its centre; that line with the face's far
+    edge (20.3 px, 28.8 mm) was verified as a joist 20 px from the centre,
+    nearer than the double's own pair (33.9 px, 27 px off), which was then
+    never measured (a clean candidate verified, the rest waited) and would
+    have lost to its straighter edges: returned 10.6 mm beside the double's
+    centre line. A pair that holds a verified band is measured, and a
+    joist-wide band inside a double joist's is its part: the double is
+    returned."""
+    import screwsight.lgs.locate as loc
+
+    scene, mid, cap, rig, T = _range_view(900, 8, 0.7)
+    member = scene.ground_truth.member(mid)
+    e = _errors_on(cap, rig, T, member)
+    assert e is not None and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    # Without: one of its halves, 10 mm or more beside its centre line.
+    monkeypatch.setattr(loc, "_holds", lambda *a, **kw: False)
+    old = _errors_on(cap, rig, T, member)
+    assert old is not None and old["lateral_m"] > 0.01, old
 
 
 @pytest.mark.slow

@@ -568,6 +568,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     # Single faces within width_tol, double ones within double_width_tol
     # (a C-38 carrying channel, 38-42 mm measured, is neither).
     tol = [params.width_tol] + [params.double_width_tol] * (len(widths) - 1)
+    cos_pair = np.cos(np.deg2rad(params.pair_angle_deg))  # two edges of one face are parallel within this
 
     def _width(P, q, v, inl, ea, eb) -> tuple[float, list[float]]:
         """The face width between the planes of edges ``ea``, ``eb`` at the inliers' centroid on the line
@@ -623,12 +624,17 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         if tried[tier] >= params.max_candidates:
             continue
         dist_c = rp.distance_to(centre)
-        if dist_c > best_dist + params.ambiguity_px:
+        # A pair that holds a verified joist-wide band, no wider than a double
+        # joist there, may be its whole face (a double joist, of which an
+        # inner line and one edge were verified): measured all the same.
+        holds = any(_width_class(c["w_m"], widths, tol) == 0 and _holds(rp, c, cos_pair)
+                    and rp.width_px * c["w_m"] <= c["pair"].width_px * widths[-1] * (1.0 + tol[-1]) for c in verified)
+        if dist_c > best_dist + params.ambiguity_px and not holds:
             continue  # it cannot win (a pair of another tier or range may still be near enough)
-        if tier == 1 and verified:
+        if tier == 1 and verified and not holds:
             continue  # a clean pair was verified: no need for the rest
         tried[tier] += 1
-        measured_edges.update((id(rp.a), id(rp.b)))
+        hough_ab = (id(rp.a), id(rp.b))
         # Second, full-density refinement of the two edges over the pair's overlap.
         a, b = refine_edges([rp.a, rp.b], gxl, gyl, params, [_overlap_on(rp.a, rp), _overlap_on(rp.b, rp)])
         if a is None or b is None:
@@ -655,6 +661,10 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
             # stopped as soon as the score was sure to fail finishes then.
             rejected.append(functools.partial(_poor_match, bm))
             continue
+        # Its sides are matched (the relief test): the strips beside its edges
+        # are measured (a band that matched nowhere had nothing beside it
+        # measured, and its edges keep their strips).
+        measured_edges.update(hough_ab)
         # 2. A member hangs below what is beside it (its own sides, the
         # channels, the slab): beside at least one of its edges the view goes
         # farther. A shadow or a mark on the slab has the slab on both sides.
@@ -784,8 +794,12 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     best = verified[0]
     # One member measured through two pairs of edges: the pair with the
     # straighter edges locates it better (a bend's shading or a crossing
-    # strip bends the other's).
-    same = [c for c in verified if c["dist"] - best["dist"] <= params.ambiguity_px and _same_member(best, c)]
+    # strip bends the other's), but never a joist-wide part of a double
+    # joist's face (an inner line of it and one of its edges) over the
+    # whole face (as far from the centre as it may be: it holds the first).
+    same = [c for c in verified if _same_member(best, c)
+            and (c["dist"] - best["dist"] <= params.ambiguity_px or _holds(c["pair"], best, cos_pair))]
+    same = _whole_faces(same, widths, tol, cos_pair)
     best = min(same, key=lambda c: max(c["a"].residual_px, c["b"].residual_px))
     group = [geom.polyline_raw(best["a"].endpoints()), geom.polyline_raw(best["b"].endpoints())]
     seg_raw = geom.to_raw(best["seg"])
@@ -928,6 +942,38 @@ def _edge_behind_m(geom: _Geometry, fl: np.ndarray, fr: np.ndarray, edges: tuple
             dz = geom.f * geom.B / sec_d[far] - Z[far]
             return float(np.median(dz))
     return None
+
+
+def _holds(pr, c: dict, cos_tol: float) -> bool:
+    """Whether pair ``pr`` is wider than candidate ``c``'s and its band (with the blurred edges' 1.5 px) holds
+    both of ``c``'s edges, parallel to it (``|cos|`` of their angle ``cos_tol`` or more)."""
+    if pr.width_px <= c["pair"].width_px:
+        return False
+    n = np.array([-pr.centre_d[1], pr.centre_d[0]])
+    h = 0.5 * pr.width_px + 1.5
+    # Each edge's point across from the pair's centre point, and its offset from the centre line.
+    return all(abs(float(e.d @ pr.centre_d)) >= cos_tol
+               and abs(float((e.p + ((pr.centre_p - e.p) @ e.d) * e.d - pr.centre_p) @ n)) <= h
+               for e in (c["a"], c["b"]))
+
+
+def _width_class(w_m: float, widths: tuple[float, ...], tol: list[float]) -> int:
+    """Which of ``widths`` (0: a joist, 1: a double joist) the face width ``w_m`` is nearest within its tolerance."""
+    return int(np.argmin([abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]))
+
+
+def _whole_faces(cands: list[dict], widths: tuple[float, ...], tol: list[float], cos_tol: float) -> list[dict]:
+    """The candidates (of one member) but those of a joist's width whose edges lie in a double joist's band.
+
+    Near the member a double joist's face shows its inner lines (the screw
+    rows 12.5 mm off its centre, its rolled strips): one of them with one of
+    its edges measures as a joist, 25-30 mm, 10-13 mm beside the double's
+    centre line. A face holds its inner lines, never the reverse: where a
+    double joist's pair holds that band, the double is the member.
+    """
+    doubles = [c for c in cands if _width_class(c["w_m"], widths, tol) > 0]
+    return [c for c in cands if not (_width_class(c["w_m"], widths, tol) == 0
+                                     and any(_holds(d["pair"], c, cos_tol) for d in doubles))]
 
 
 def _overlap_on(e, pr) -> tuple[float, float]:

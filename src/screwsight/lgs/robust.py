@@ -224,6 +224,22 @@ class RobustParams:
         image centre: the operator aims at it (the teach poses put it within
         40 mm, 20 px at 1 m), and the next joist, 303 mm away, is 150 px off.
         A neighbour is never reported in place of a target we failed to measure.
+    inner_lines_px : float
+        A pair this wide (25 px) or wider may hold its face's own inner lines:
+        the "nothing between" test (:func:`find_pairs`, the partner search)
+        then counts only the edges between at least as strong (``contrast``)
+        as the pair's weaker edge. A joist's face is a flat 13 mm between a
+        4 mm strip rolled by 2 deg and a 2 mm bend at 25 deg on each side
+        (``sim.scene._c_profile``), its screws on the centre line (a double
+        joist's two rows 12.5 mm off it); at 25 px for 25 mm a rolled strip
+        is 4 px, the narrowest pair, and near the member its boundaries and
+        the screw row's edges are long Hough lines (range sweep, 0.3-0.35 m:
+        3-5 of them, contrast 4-9 inside faces whose outline has 6-31).
+        Their shading differs by a 2 deg turn or a row of heads with gaps;
+        the face's outline is a surface against what is behind it, or the
+        25 deg bend. Below 25 px every edge counts, as before: a narrower
+        band of strips is no face, and at 1 m a joist's face is 11 px and a
+        double's 23.
     max_aim_offset_m : float
         The member's 3D line must pass within 0.1 m of the left camera's
         optical axis: the teach poses aim within 40 mm of it, and 0.1 m is
@@ -367,6 +383,7 @@ class RobustParams:
     min_relief_px: float = 1.5
     valley_px: float = 3.0
     max_aim_offset_m: float = 0.1
+    inner_lines_px: float = 25.0
 
 
 @dataclass
@@ -1039,7 +1056,9 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams(),
     """Pairs of parallel, opposite-polarity, overlapping edges a plausible width apart.
 
     With ``between_test`` (default), a pair with more than one other long
-    edge of ``edges`` between its two is left out; without, every pair that
+    edge of ``edges`` between its two is left out (in a pair
+    ``params.inner_lines_px`` wide or more, only the edges at least as strong
+    as its weaker edge count: :func:`_counted_between`); without, every pair that
     passes the other tests is returned (the pairs ``find_pairs([a, b])``
     gives for each two edges, in one call).
     """
@@ -1095,11 +1114,33 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams(),
     k = np.arange(len(I))
     others[k, I] = False
     others[k, J] = False
+    EC = np.array([e.contrast for e in edges])
+    others &= _counted_between(EC, np.minimum(EC[I], EC[J]), W, params)
     inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, others)
     for q in np.flatnonzero(inside <= 1):
         out.append(Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
                         float(ang[q])))
     return out
+
+
+def _counted_between(EC: np.ndarray, weaker: np.ndarray, W: np.ndarray, params: RobustParams) -> np.ndarray:
+    """Which edges the "nothing between" test counts for each pair, (pairs, edges) bool.
+
+    In a pair ``inner_lines_px`` wide or more, only the edges at least as
+    strong (``contrast``) as the pair's weaker edge: a face that wide shows
+    its own inner lines, weaker than its outline (``RobustParams.inner_lines_px``).
+
+    Parameters
+    ----------
+    EC : ndarray, shape (E,)
+        The edges' contrasts.
+    weaker : ndarray, shape (P,)
+        The contrast of each pair's weaker edge.
+    W : ndarray, shape (P,)
+        The pairs' widths, px.
+    params : RobustParams
+    """
+    return (W < params.inner_lines_px)[:, None] | (EC[None, :] >= weaker[:, None])
 
 
 def _edges_inside(CD: np.ndarray, CP: np.ndarray, W: np.ndarray, LO: np.ndarray, HI: np.ndarray, ED: np.ndarray,
@@ -1890,6 +1931,7 @@ class PartnerPairs:
         if edges:
             self.EP, self.ED = np.array([u.p for u in edges]), np.array([u.d for u in edges])
             self.EE = np.array([u.endpoints() for u in edges])
+            self.EC = np.array([u.contrast for u in edges])
         # The known pairs' centre lines, for the repeat test of each new pair at once.
         self.known = (np.array([q.centre_p for q in known]).reshape(-1, 2),
                       np.array([q.centre_d for q in known]).reshape(-1, 2),
@@ -2029,7 +2071,8 @@ class PartnerPairs:
         own = np.array([[u is p.a for u in self.edges] for p in cand])
         AD = np.array([p.a.d for p in cand])
         CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
-        between = (~own & (np.abs(AD @ self.ED.T) >= self.cos_tol)
+        weaker = np.array([min(p.a.contrast, p.b.contrast) for p in cand])
+        between = (~own & (np.abs(AD @ self.ED.T) >= self.cos_tol) & _counted_between(self.EC, weaker, W, self.params)
                    & (np.abs(np.einsum("pej,pj->pe", self.EP[None, :, :] - CP[:, None, :], CN))
                       < 0.5 * W[:, None] - 1.5))
         inside = _edges_inside(CD, CP, W, LO, HI, self.ED, self.EP, self.EE, self.cos_tol, between)

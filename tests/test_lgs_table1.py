@@ -92,6 +92,28 @@ def test_pairs_too_wide_to_measure_do_not_take_the_tries():
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
 
 
+def test_inner_line_pairs_do_not_take_the_tries_of_the_other_pairs():
+    """Seed 5, case B, run 14: two pairs 39 and 51 px wide, formed only because
+    the "nothing between" test leaves out the weaker edges between in a pair
+    25 px or wider (a face near the camera shows its inner lines), came
+    before the joist's 14 px pair and took two of the six tries; the run
+    was not found. Tried after the other pairs of their ring, with tries of
+    their own, they leave the joist found, on the target."""
+    from screwsight.lgs.robust import RobustParams, find_edges, find_pairs
+
+    left, right, rig, T, member, spacing, *_ = capture_run("B", 14, seed=5)
+    res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    # The view does hold such pairs, each 25 px or wider.
+    import cv2
+
+    gl = rig.rectify(*(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (left, right)))[0]
+    inner = [p for p in find_pairs(find_edges(gl), RobustParams()) if p.inner_lines]
+    assert inner and all(p.width_px >= RobustParams().inner_lines_px for p in inner)
+
+
 @pytest.mark.slow
 def test_pairs_beyond_where_the_operator_aims_are_tried_last(monkeypatch):
     """Seed 0, case B, run 15: the four clean pairs of the Hough edges have

@@ -449,9 +449,16 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
     if not near and not asked:
         return _not_found(f"no member-like pair of edges within {max_d:.0f} px of the image centre", "robust",
                           horizontal, timings, lines=lines)
-    # Clean pairs (both edges straight to a fraction of a pixel) first.
+    # Clean pairs (both edges straight to a fraction of a pixel) first. The
+    # pairs formed only by leaving weaker edges between out (a face near the
+    # camera shows its inner lines: ``inner_lines_px``) after the others of
+    # their ring, with their own tries: at 1 m such pairs are 55 mm or
+    # wider, no member, and took the tries of the member's pair (Table 1,
+    # seed 5, B 14: two of them, 39 and 51 px, before its 14 px pair).
     clean = [p for p in near if max(p.a.residual_px, p.b.residual_px) <= params.clean_edge_residual_px]
     rest = [p for p in near if max(p.a.residual_px, p.b.residual_px) > params.clean_edge_residual_px]
+    inner = [p for p in clean + rest if p.inner_lines]
+    clean, rest = [p for p in clean if not p.inner_lines], [p for p in rest if not p.inner_lines]
     prm = RobustParams(**{**params.__dict__,
                           "min_disparity_px": max(1.0, geom.f * geom.B / DEPTH_RANGE_M[1]),
                           "max_disparity_px": geom.f * geom.B / DEPTH_RANGE_M[0]})
@@ -579,12 +586,13 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         return w, [abs(w - wx) / wx - t for wx, t in zip(widths, tol)]
 
     best_dist = np.inf
-    tried = [0, 0, 0]
+    tried = [0, 0, 0, 0]  # per tier: clean Hough pairs, the others, partner pairs, inner-line pairs
     measured_edges: set[int] = set()  # the Hough edges of the pairs tried (their sides were matched)
 
     def _queue() -> Iterator[tuple[int, Pair]]:
         """(tier, pair) to try, in order, ring by ring of where the operator aims (the centre lines within
-        ``ring_px``, then within ``aim_px``): in each, the Hough edges' pairs (clean ones first), then the
+        ``ring_px``, then within ``aim_px``): in each, the Hough edges' pairs (clean ones first, those formed
+        only by leaving inner lines out last: ``Pair.inner_lines``), then the
         partner pairs while nothing is verified (or the partner search has begun: it goes on, nearest first,
         to make sure of the pairs as near as a member found); then the Hough edges' pairs farther out (the
         members of Table 1 lie within 21 px; a far pair is tried only while it can still be the nearest
@@ -595,6 +603,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         for lo, hi in ((-np.inf, ring_px), (ring_px, aim_px)):
             yield from ((0, p) for p in clean if lo < p.line_distance_to(centre) <= hi)
             yield from ((1, p) for p in rest if lo < p.line_distance_to(centre) <= hi)
+            yield from ((3, p) for p in inner if lo < p.line_distance_to(centre) <= hi)
             if verified and partners is None:
                 continue
             # A partner pair is searched for only while it can still be tried.
@@ -619,6 +628,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                 yield 2, p
         yield from ((0, p) for p in clean if p.line_distance_to(centre) > aim_px)
         yield from ((1, p) for p in rest if p.line_distance_to(centre) > aim_px)
+        yield from ((3, p) for p in inner if p.line_distance_to(centre) > aim_px)
 
     for tier, rp in _queue():
         if tried[tier] >= params.max_candidates:
@@ -631,7 +641,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
                     and rp.width_px * c["w_m"] <= c["pair"].width_px * widths[-1] * (1.0 + tol[-1]) for c in verified)
         if dist_c > best_dist + params.ambiguity_px and not holds:
             continue  # it cannot win (a pair of another tier or range may still be near enough)
-        if tier == 1 and verified and not holds:
+        if tier in (1, 3) and verified and not holds:
             continue  # a clean pair was verified: no need for the rest
         tried[tier] += 1
         hough_ab = (id(rp.a), id(rp.b))

@@ -1027,6 +1027,10 @@ class Pair:
     centre_p: np.ndarray
     centre_d: np.ndarray
     angle_deg: float
+    #: Formed only because the "nothing between" test left out the weaker edges
+    #: between (``RobustParams.inner_lines_px``): the locator tries such pairs
+    #: after the others of their ring, with their own ``max_candidates``.
+    inner_lines: bool = False
 
     def centre_segment(self) -> np.ndarray:
         """(2, 2) end points of the centre line over the overlap."""
@@ -1115,11 +1119,12 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams(),
     others[k, I] = False
     others[k, J] = False
     EC = np.array([e.contrast for e in edges])
-    others &= _counted_between(EC, np.minimum(EC[I], EC[J]), W, params)
-    inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, others)
+    inside_all = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, others)
+    inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol,
+                           others & _counted_between(EC, np.minimum(EC[I], EC[J]), W, params))
     for q in np.flatnonzero(inside <= 1):
         out.append(Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
-                        float(ang[q])))
+                        float(ang[q]), bool(inside_all[q] > 1)))
     return out
 
 

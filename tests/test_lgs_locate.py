@@ -383,6 +383,20 @@ def _errors_on(cap, rig, T, member, **kw) -> dict | None:
     return member_errors(res.member, member, T, horizontal=True) if res.ok else None
 
 
+def _on_member_but_off_without(monkeypatch, view: tuple, name: str, value, off_m: float) -> None:
+    """The range view ``view`` (``_range_view``'s arguments) is located on its member (3 mm), and with the
+    locator's function ``name`` answering ``value`` (the rule undone) ``off_m`` or more beside it."""
+    import screwsight.lgs.locate as loc
+
+    scene, mid, cap, rig, T = _range_view(*view)
+    member = scene.ground_truth.member(mid)
+    e = _errors_on(cap, rig, T, member)
+    assert e is not None and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    monkeypatch.setattr(loc, name, lambda *a, **kw: value)
+    old = _errors_on(cap, rig, T, member)
+    assert old is not None and old["lateral_m"] > off_m, old
+
+
 @pytest.mark.slow
 def test_a_band_on_the_slab_above_a_joist_whose_pair_was_missed_is_refused(monkeypatch):
     """The range sweep's scene 808 at 0.5 m (lighting C, ``tools/range_sweep.py``'s
@@ -420,16 +434,8 @@ def test_a_band_straddling_the_members_edge_is_not_returned(monkeypatch):
     beside the member. The slab's step matches 71-72 px (ZNCC 0.98-0.99) where
     the band matches 141-143 px: an edge 0.3 m behind the face is not its
     edge. Now the member's own pair (28.1 px) is measured and returned."""
-    import screwsight.lgs.locate as loc
-
-    scene, mid, cap, rig, T = _range_view(800, 4, 0.35)
-    member = scene.ground_truth.member(mid)
-    e = _errors_on(cap, rig, T, member)
-    assert e is not None and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
     # Without the edges' own match: the band beside the member, 10 mm off.
-    monkeypatch.setattr(loc, "_edge_behind_m", lambda *a, **kw: None)
-    old = _errors_on(cap, rig, T, member)
-    assert old is not None and old["lateral_m"] > 0.008, old
+    _on_member_but_off_without(monkeypatch, (800, 4, 0.35), "_edge_behind_m", None, 0.008)
 
 
 @pytest.mark.slow
@@ -464,16 +470,8 @@ def test_a_double_joist_is_not_returned_as_one_of_its_halves(monkeypatch):
     centre line. A pair that holds a verified band is measured, and a
     joist-wide band inside a double joist's is its part: the double is
     returned."""
-    import screwsight.lgs.locate as loc
-
-    scene, mid, cap, rig, T = _range_view(900, 8, 0.7)
-    member = scene.ground_truth.member(mid)
-    e = _errors_on(cap, rig, T, member)
-    assert e is not None and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
     # Without: one of its halves, 10 mm or more beside its centre line.
-    monkeypatch.setattr(loc, "_holds", lambda *a, **kw: False)
-    old = _errors_on(cap, rig, T, member)
-    assert old is not None and old["lateral_m"] > 0.01, old
+    _on_member_but_off_without(monkeypatch, (900, 8, 0.7), "_holds", False, 0.01)
 
 
 @pytest.mark.slow

@@ -17,10 +17,11 @@ the median of three locates per method and pair after a warm-up, the methods
 alternating, and reports the distribution: median, p90, max, how many runs
 exceed 50 ms, and the slowest runs by name (CPU time, one OpenCV thread).
 
-Figures (21 Dec 2026, eighth session's final main, two runs, ``docs/lgs.md`` "Speed"): ours 25.2-26.7 ms CPU
-median over the six pairs (all six found), the slowest 36.5-39.8 ms, the paper's method 89.2-89.4 ms (0.28-0.30);
-over Table 1's seed-0 runs median 30-33, p90 49-64, max 72-96 ms (B 4), 5-8 of 55 over 50 ms (the strips and
-the aim check of step 5 cost about 6 % of a locate).
+Figures (21 Dec 2026, ninth session's final main, two runs a minute apart, ``docs/lgs.md`` "Speed"): ours
+28.5-31.7 ms CPU median over the six pairs (all six found), the slowest 38.3-55.5 ms, the paper's method
+92.8-98.2 ms (0.29-0.34); over Table 1's seed-0 runs median 24-44, p90 42-72, max 64-121 ms (B 4, C 0), 3-19 of
+55 over 50 ms. The machine's speed swung 1.7x between the two runs (the paper's method's median over those runs
+77.8 then 132.8 ms): compare the ratios.
 """
 
 from __future__ import annotations

@@ -446,7 +446,7 @@ def test_a_face_whose_inner_lines_are_resolved_is_paired():
     so the "nothing between" test, one edge at most, refused the member's own
     pair. Its other pairs measured 16.5-17.4 mm ("not a member's") and the
     view was returned 20.1 mm off, then (edges behind the face refused)
-    ``not_found``. In a pair 25 px or wider only edges as strong as its weaker
+    ``not_found``. In a pair 20 px or wider only edges as strong as its weaker
     edge count (``inner_lines_px``): the member's pair is measured and
     returned."""
     from screwsight.lgs.robust import RobustParams

@@ -92,10 +92,30 @@ def test_pairs_too_wide_to_measure_do_not_take_the_tries():
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
 
 
+def test_a_double_joist_at_1_m_is_located_on_its_centre_line():
+    """Seed 1, case C, run 8: a double joist 23 px wide whose face holds its two
+    screw rows as lines 5-6 px inside its edges. Its own pair was refused by
+    the "nothing between" test (two lines between), and one row's line with
+    one edge measured as a joist, 27.4 mm, 11.1 mm beside the double's centre
+    line. With the weaker lines between left out from 20 px (``inner_lines_px``;
+    25 px before) the double is paired and returned on its centre line."""
+    from screwsight.lgs.robust import RobustParams
+
+    left, right, rig, T, member, spacing, *_ = capture_run("C", 8, seed=1)
+    res = locate_member(left, right, rig, T, method="robust", horizontal=True)
+    assert res.ok, res.reason
+    e = member_errors(res.member, member, T, horizontal=True)
+    assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
+    assert res.member.width_m > 0.04  # the double joist's face, not a joist-wide part of it
+    old = locate_member(left, right, rig, T, method="robust", horizontal=True, params=RobustParams(inner_lines_px=25.0))
+    e_old = member_errors(old.member, member, T, horizontal=True)
+    assert e_old["lateral_m"] > 0.01 and old.member.width_m < 0.03, e_old
+
+
 def test_inner_line_pairs_do_not_take_the_tries_of_the_other_pairs():
     """Seed 5, case B, run 14: two pairs 39 and 51 px wide, formed only because
     the "nothing between" test leaves out the weaker edges between in a pair
-    25 px or wider (a face near the camera shows its inner lines), came
+    25 px or wider, as then (a face near the camera shows its inner lines), came
     before the joist's 14 px pair and took two of the six tries; the run
     was not found. Tried after the other pairs of their ring, with tries of
     their own, they leave the joist found, on the target."""
@@ -106,7 +126,7 @@ def test_inner_line_pairs_do_not_take_the_tries_of_the_other_pairs():
     assert res.ok, res.reason
     e = member_errors(res.member, member, T, horizontal=True)
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003 and abs(e["height_m"]) < 0.003, e
-    # The view does hold such pairs, each 25 px or wider.
+    # The view does hold such pairs, each inner_lines_px or wider.
     import cv2
 
     gl = rig.rectify(*(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (left, right)))[0]
@@ -191,7 +211,7 @@ def test_pairs_beyond_the_teach_poses_aim_wait_for_the_partner_search(monkeypatc
     assert classify(e, spacing) == "ok" and e["lateral_m"] < 0.003, e
     ring_px = RobustParams().aim_ring_frac * H
     assert max(near) < ring_px, near
-    # Five stripes' pairs there (six since a pair 25 px wide or more counts
+    # Five stripes' pairs there (six since a pair 20 px wide or more counts
     # only the edges between as strong as its own: ``inner_lines_px``).
     assert sum(24.0 < d <= 48.0 for d in tried) >= 5, tried
 

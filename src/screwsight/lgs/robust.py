@@ -225,21 +225,24 @@ class RobustParams:
         40 mm, 20 px at 1 m), and the next joist, 303 mm away, is 150 px off.
         A neighbour is never reported in place of a target we failed to measure.
     inner_lines_px : float
-        A pair this wide (25 px) or wider may hold its face's own inner lines:
+        A pair this wide (20 px) or wider may hold its face's own inner lines:
         the "nothing between" test (:func:`find_pairs`, the partner search)
         then counts only the edges between at least as strong (``contrast``)
         as the pair's weaker edge. A joist's face is a flat 13 mm between a
         4 mm strip rolled by 2 deg and a 2 mm bend at 25 deg on each side
         (``sim.scene._c_profile``), its screws on the centre line (a double
-        joist's two rows 12.5 mm off it); at 25 px for 25 mm a rolled strip
-        is 4 px, the narrowest pair, and near the member its boundaries and
-        the screw row's edges are long Hough lines (range sweep, 0.3-0.35 m:
-        3-5 of them, contrast 4-9 inside faces whose outline has 6-31).
-        Their shading differs by a 2 deg turn or a row of heads with gaps;
-        the face's outline is a surface against what is behind it, or the
-        25 deg bend. Below 25 px every edge counts, as before: a narrower
-        band of strips is no face, and at 1 m a joist's face is 11 px and a
-        double's 23.
+        joist's two rows 12.5 mm off it); near the member the strips'
+        boundaries and the screw rows' edges are long Hough lines (range
+        sweep, 0.3-0.35 m: 3-5 of them, contrast 4-9 inside faces whose
+        outline has 6-31). Their shading differs by a 2 deg turn or a row of
+        heads with gaps; the face's outline is a surface against what is
+        behind it, or the 25 deg bend. At 20 px a joist's rolled strip is
+        3.2 px (the joist 0.57 m away or nearer), and a double joist's face
+        (23 px at 1 m: Table 1, seed 1, C 8) holds its screw rows as lines
+        5-6 px inside its edges, each paired with one edge as a joist 11 mm
+        beside the double's centre line. Below 20 px every edge counts, as
+        before (25 px until a double joist at 1 m was found that way): a
+        joist's face at 1 m is 11 px.
     max_aim_offset_m : float
         The member's 3D line must pass within 0.1 m of the left camera's
         optical axis: the teach poses aim within 40 mm of it, and 0.1 m is
@@ -383,7 +386,7 @@ class RobustParams:
     min_relief_px: float = 1.5
     valley_px: float = 3.0
     max_aim_offset_m: float = 0.1
-    inner_lines_px: float = 25.0
+    inner_lines_px: float = 20.0
 
 
 @dataclass

@@ -17,11 +17,11 @@ the median of three locates per method and pair after a warm-up, the methods
 alternating, and reports the distribution: median, p90, max, how many runs
 exceed 50 ms, and the slowest runs by name (CPU time, one OpenCV thread).
 
-Figures (21 Dec 2026, ninth session's final main, two runs a minute apart, ``docs/lgs.md`` "Speed"): ours
-28.5-31.7 ms CPU median over the six pairs (all six found), the slowest 38.3-55.5 ms, the paper's method
-92.8-98.2 ms (0.29-0.34); over Table 1's seed-0 runs median 24-44, p90 42-72, max 64-121 ms (B 4, C 0), 3-19 of
-55 over 50 ms. The machine's speed swung 1.7x between the two runs (the paper's method's median over those runs
-77.8 then 132.8 ms): compare the ratios.
+Figures (21 Dec 2026, ninth session, four runs, the last two on its final main, ``docs/lgs.md`` "Speed"):
+ours 28.5-38.8 ms CPU median over the six pairs (all six found), the slowest 38-59 ms, the paper's method
+92.8-136.7 ms (0.28-0.34); over Table 1's seed-0 runs median 24-45, p90 42-73, max 64-121 ms (B 4, C 0), 3-20 of
+55 over 50 ms. The machine's speed swung 1.7x between runs (the paper's method's median over those runs 77.8,
+132.8, 135.7, 85.4 ms): compare the ratios.
 """
 
 from __future__ import annotations

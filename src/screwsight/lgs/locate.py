@@ -583,7 +583,7 @@ def _locate_robust(gl, gr, geom, horizontal, widths, timings, params: RobustPara
         Pm = P[inl].mean(axis=0)
         w = _face_width(geom, q + ((Pm - q) @ v) * v, v, geom.line_plane(ea.endpoints()),
                         geom.line_plane(eb.endpoints()))
-        return w, [abs(w - wx) / wx - t for wx, t in zip(widths, tol)]
+        return w, _width_misses(w, widths, tol)
 
     best_dist = np.inf
     tried = [0, 0, 0, 0]  # per tier: clean Hough pairs, the others, partner pairs, inner-line pairs
@@ -967,9 +967,14 @@ def _holds(pr, c: dict, cos_tol: float) -> bool:
                for e in (c["a"], c["b"]))
 
 
+def _width_misses(w_m: float, widths: tuple[float, ...], tol: list[float]) -> list[float]:
+    """By how much the face width ``w_m`` misses each member width's relative tolerance (<= 0: that member's)."""
+    return [abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]
+
+
 def _width_class(w_m: float, widths: tuple[float, ...], tol: list[float]) -> int:
     """Which of ``widths`` (0: a joist, 1: a double joist) the face width ``w_m`` is nearest within its tolerance."""
-    return int(np.argmin([abs(w_m - wx) / wx - t for wx, t in zip(widths, tol)]))
+    return int(np.argmin(_width_misses(w_m, widths, tol)))
 
 
 def _whole_faces(cands: list[dict], widths: tuple[float, ...], tol: list[float], cos_tol: float) -> list[dict]:

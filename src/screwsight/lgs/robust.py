@@ -1122,9 +1122,9 @@ def find_pairs(edges: list[EdgeLine], params: RobustParams = RobustParams(),
     others[k, I] = False
     others[k, J] = False
     EC = np.array([e.contrast for e in edges])
-    inside_all = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, others)
-    inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol,
-                           others & _counted_between(EC, np.minimum(EC[I], EC[J]), W, params))
+    # Every edge between, and those the test counts (inner lines left out).
+    inside_all, inside = _edges_inside(CD, CP, W, LO, HI, ED, EP, EE, cos_tol, np.stack(
+        [others, others & _counted_between(EC, np.minimum(EC[I], EC[J]), W, params)]))
     for q in np.flatnonzero(inside <= 1):
         out.append(Pair(edges[I[q]], edges[J[q]], float(W[q]), (float(LO[q]), float(HI[q])), CP[q], CD[q],
                         float(ang[q]), bool(inside_all[q] > 1)))
@@ -1170,19 +1170,20 @@ def _edges_inside(CD: np.ndarray, CP: np.ndarray, W: np.ndarray, LO: np.ndarray,
     EE : ndarray, shape (E, 2, 2)
         The edges' end points, px.
     cos_tol : float
-    among : ndarray of bool, shape (P, E)
-        Which edges are counted for each pair.
+    among : ndarray of bool, shape (..., P, E)
+        Which edges are counted for each pair (several such masks at once:
+        the geometry is computed once).
 
     Returns
     -------
-    ndarray of int, shape (P,)
+    ndarray of int, shape (..., P)
     """
     CN = np.stack([-CD[:, 1], CD[:, 0]], axis=1)
     par = (np.abs(CD @ ED.T) >= cos_tol) & among
     off = EP @ CN.T - np.sum(CP * CN, axis=1)  # (edges, pairs)
     se = np.sort(np.einsum("kej,pj->pke", EE, CD) - np.sum(CP * CD, axis=1)[:, None, None], axis=2)
     ov = np.minimum(HI[:, None], se[:, :, 1]) - np.maximum(LO[:, None], se[:, :, 0])
-    return np.sum(par & (np.abs(off.T) < 0.5 * W[:, None] - 1.5) & (ov > 0.3 * (HI - LO)[:, None]), axis=1)
+    return np.sum(par & (np.abs(off.T) < 0.5 * W[:, None] - 1.5) & (ov > 0.3 * (HI - LO)[:, None]), axis=-1)
 
 
 @dataclass
